@@ -1,0 +1,1 @@
+"""The compiler: parsed plans become py_trees subtrees of monitored actions."""

@@ -1,0 +1,206 @@
+"""Leaf behaviours of a monitored action: check, execute, search, replan.
+
+Lifecycle (py_trees): ``__init__`` keeps only what printing needs; ``setup(runtime=...)``
+connects to the world; ``initialise`` starts a goal; ``update`` only polls;
+``terminate`` cancels a goal that is preempted while RUNNING.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import py_trees
+from py_trees.common import Status
+
+from vexm_bt.atoms import Literal
+from vexm_bt.drivers.goals import GoalHandle, GoalStatus
+from vexm_bt.errors import PlanningError
+from vexm_bt.monitor import condition_loss
+
+if TYPE_CHECKING:
+    from vexm_bt.bt.plan_node import PlanNode
+    from vexm_bt.planning.steps import Step
+    from vexm_bt.runtime import Runtime
+
+
+class RuntimeBehaviour(py_trees.behaviour.Behaviour):
+    """A behaviour that needs the runtime; it fails early in setup without one."""
+
+    runtime: Runtime
+
+    def setup(self, **kwargs) -> None:
+        runtime = kwargs.get("runtime")
+        if runtime is None:
+            raise RuntimeError(f"{self.name}: setup() needs runtime=...")
+        self.runtime = runtime
+
+
+class Check(RuntimeBehaviour):
+    """Look at a condition: H(a) before, K(a) after, or the plan's goal at the end."""
+
+    def __init__(self, name: str, owner: PlanNode, index: int, phase: str, literals: tuple[Literal, ...],
+                 internal: tuple[Literal, ...] = ()):
+        super().__init__(name)
+        self.owner, self.index, self.phase = owner, index, phase
+        self.literals, self.internal = literals, internal
+        self.monitor = owner.monitor  # the monitor of the plan version this check belongs to
+
+    def update(self) -> Status:
+        rt = self.runtime
+        rt.stats["checks"] += 1
+        probabilities = rt.world.sense([lit.atom for lit in self.literals]) if self.literals else []
+        loss = condition_loss(probabilities, [not lit.positive for lit in self.literals])
+        self.monitor.update(self.index, "post" if self.phase == "goal" else self.phase, loss)
+        support = [p if lit.positive else 1.0 - p for lit, p in zip(self.literals, probabilities)]
+        failing = [(lit, p) for lit, p, s in zip(self.literals, probabilities, support) if s < rt.budgets.threshold]
+        failing += [(lit, 0.0) for lit in self.internal if (lit.atom in rt.belief) != lit.positive]
+        search = self.monitor.search_needed(self.index, "post" if self.phase == "goal" else self.phase)
+        row = self.monitor.row(self.index)
+        ok = not failing and not search
+        event = {
+            "plan": self.owner.plan_id, "step": self.owner.step_name(self.index), "phase": self.phase,
+            "atoms": {str(lit): round(p, 4) for lit, p in zip(self.literals, probabilities)},
+            "loss": round(loss, 4), "tau_next": round(float(row[self.monitor.next_index(self.index)]), 4),
+            "tau_fail": round(float(row[-1]), 4), "holds": ok,
+        }
+        rt.current["check"] = event
+        rt.current["T_row"] = [round(float(x), 3) for x in row]
+        if ok:
+            rt.believe((lit, lit.positive) for lit in self.literals)
+            self.feedback_message = f"{len(self.literals)} hold, loss {loss:.2f}"
+            rt.log.event("check", **event)
+            return Status.SUCCESS
+        rt.stats["failures_detected"] += 1
+        event["faults"] = rt.note_detection()
+        rt.log.event("check", **event)
+        if failing:
+            lit, p = failing[0]
+            shown = p if lit.positive else 1.0 - p
+            self.feedback_message = f"{lit} p={shown:.2f} < {rt.budgets.threshold}"
+        else:
+            self.feedback_message = f"tau(fail)={row[-1]:.2f} > tau(next): loss {loss:.2f}"
+        return Status.FAILURE
+
+
+class Execute(RuntimeBehaviour):
+    """Run one grounded action through the world's drivers; RUNNING while it is durable."""
+
+    def __init__(self, name: str, owner: PlanNode, step: Step):
+        super().__init__(name)
+        self.owner, self.step = owner, step
+        self.handle: GoalHandle | None = None
+
+    def initialise(self) -> None:
+        self.handle = self.runtime.world.start(self.step)
+        self.runtime.current["step"] = self.step.name
+        self.runtime.log.event("action_start", plan=self.owner.plan_id, step=self.step.name, kind=self.step.kind.value)
+
+    def update(self) -> Status:
+        status = self.handle.poll()
+        if status is GoalStatus.RUNNING:
+            self.feedback_message = f"running {self.step.name}"
+            return Status.RUNNING
+        rt = self.runtime
+        rt.stats["actions_executed"] += 1
+        rt.collect_faults(self.owner.plan_id)
+        rt.log.event("action_end", plan=self.owner.plan_id, step=self.step.name, status=status.value, reason=self.handle.reason)
+        if status is GoalStatus.SUCCEEDED:
+            rt.apply_internal(self.step.internal_effects)  # bookkeeping is applied, sensed effects are checked
+            self.feedback_message = "done"
+            return Status.SUCCESS
+        self.feedback_message = self.handle.reason or status.value
+        return Status.FAILURE
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status is Status.INVALID and self.handle is not None and not self.handle.status.done:
+            self.handle.cancel()
+            self.runtime.log.event("action_cancelled", plan=self.owner.plan_id, step=self.step.name)
+        if new_status is Status.INVALID:
+            self.handle = None
+
+
+class Search(RuntimeBehaviour):
+    """Visual search for an object: one search step per tick, within a budget."""
+
+    def __init__(self, name: str, owner: PlanNode, target: str):
+        super().__init__(name)
+        self.owner, self.target = owner, target
+        self.handle = None
+
+    def initialise(self) -> None:
+        rt = self.runtime
+        rt.stats["searches"] += 1
+        self.handle = rt.world.search(self.target, rt.budgets.search_steps)
+        rt.log.event("search_start", plan=self.owner.plan_id, target=self.target, budget=rt.budgets.search_steps,
+                     policy=getattr(self.handle, "policy", type(self.handle).__name__))
+
+    def update(self) -> Status:
+        handle = self.handle
+        status = handle.poll()
+        self.feedback_message = handle.feedback
+        self.runtime.current["search"] = handle.feedback
+        self.runtime.log.event("search_step", target=self.target, step=handle.steps, action=handle.last_action,
+                               p=round(handle.target_probability, 4))
+        if status is GoalStatus.RUNNING:
+            return Status.RUNNING
+        found = status is GoalStatus.SUCCEEDED
+        if found:
+            self.runtime.perceived[self.target] = dict(handle.perceived)
+        self.runtime.log.event("search_end", target=self.target, found=found, steps=handle.steps, reason=handle.reason)
+        return Status.SUCCESS if found else Status.FAILURE
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status is Status.INVALID and self.handle is not None and not self.handle.status.done:
+            self.handle.cancel()
+        if new_status is Status.INVALID:
+            self.handle = None
+
+
+class Replan(RuntimeBehaviour):
+    """Repair: write what was seen into the belief, replan, ask the plan to splice; then fail.
+
+    It fails on purpose: the failure unwinds the monitored action, and the plan node splices
+    the new steps in its place (a retry). Without a new plan it fails for good.
+    """
+
+    def __init__(self, name: str, owner: PlanNode, index: int, literals: tuple[Literal, ...], target: str | None):
+        super().__init__(name)
+        self.owner, self.index, self.literals, self.target = owner, index, literals, target
+
+    def update(self) -> Status:
+        rt, owner = self.runtime, self.owner
+        if owner.repairs >= rt.budgets.retries:
+            self.feedback_message = f"retry budget of {rt.budgets.retries} spent"
+            rt.log.event("repair", plan=owner.plan_id, step=owner.step_name(self.index), ok=False, reason=self.feedback_message)
+            return Status.FAILURE
+        changed = self._write_perception()
+        try:
+            owner.request_replan(reason=f"{self.phase_word()} of {owner.step_name(self.index)} failed")
+        except PlanningError as exc:
+            self.feedback_message = exc.message
+            rt.log.event("repair", plan=owner.plan_id, step=owner.step_name(self.index), ok=False, reason=exc.message)
+            return Status.FAILURE
+        rt.log.event("repair", plan=owner.plan_id, step=owner.step_name(self.index), ok=True, changed=changed)
+        self.feedback_message = f"replanned: {len(owner.pending.steps)} steps"
+        return Status.FAILURE
+
+    def phase_word(self) -> str:
+        return self.name.split(" ")[0]
+
+    def _write_perception(self) -> list[str]:
+        """Replace what the belief says about the seen objects by what was seen."""
+        rt = self.runtime
+        names = {a for lit in self.literals for a in lit.atom.args}
+        if self.target:
+            names.add(self.target)
+        seen = dict(rt.world.perceive_about(sorted(names)))
+        seen.update(rt.perceived.pop(self.target, {}) if self.target else {})
+        atoms = [lit.atom for lit in self.literals]
+        seen.update(zip(atoms, rt.world.sense(atoms)))
+        sensed = rt.session.language.is_sensed
+        before = set(rt.belief)
+        for atom in list(rt.belief):
+            if sensed(atom.predicate) and any(n in atom.args for n in names) and seen.get(atom, 0.0) < rt.budgets.threshold:
+                rt.belief.discard(atom)
+        rt.belief.update(a for a, p in seen.items() if p >= rt.budgets.threshold)
+        return [f"+{a}" for a in sorted(rt.belief - before)] + [f"-{a}" for a in sorted(before - rt.belief)]

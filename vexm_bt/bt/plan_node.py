@@ -1,0 +1,113 @@
+"""The plan node: a sequence of monitored actions that can splice a repaired plan into itself."""
+
+from __future__ import annotations
+
+import itertools
+from typing import TYPE_CHECKING
+
+import py_trees
+from py_trees.common import Status
+
+from vexm_bt.monitor import Monitor
+from vexm_bt.planning.session import apply_effects, holds
+from vexm_bt.planning.steps import ParsedPlan
+
+if TYPE_CHECKING:
+    from vexm_bt.runtime import Runtime
+
+_ids = itertools.count()
+
+
+class PlanNode(py_trees.composites.Sequence):
+    """One plan of a task: its steps as monitored actions, then a check of its goal.
+
+    When a monitored action fails after a repair asked for a new plan, the remaining
+    children are replaced by the new plan's subtrees and the node keeps RUNNING: that is
+    the retry. ``repairs`` counts repairs in a row; it resets when an action succeeds.
+    """
+
+    def __init__(self, plan: ParsedPlan, label: str | None = None):
+        super().__init__(name=label or "plan " + " ".join(str(g) for g in plan.goal), memory=True)
+        self.plan_id = next(_ids)
+        self.goal = plan.goal
+        self.runtime: Runtime | None = None
+        self.repairs = 0
+        self.pending: ParsedPlan | None = None
+        self.executed: list[str] = []
+        self.add_children(self._install(plan))
+
+    # ------------------------------------------------------------ building
+
+    def _install(self, plan: ParsedPlan) -> list[py_trees.behaviour.Behaviour]:
+        from vexm_bt.bt import idioms  # idioms builds subtrees that point back at this node
+
+        self.plan = plan
+        self.monitor = Monitor(len(plan.steps))
+        children = [idioms.monitored_action(self, t, step) for t, step in enumerate(plan.steps)]
+        children.append(idioms.goal_check(self, len(plan.steps)))
+        return children
+
+    def step_name(self, index: int) -> str:
+        steps = self.plan.steps
+        return steps[index].name if index < len(steps) else "goal"
+
+    def setup(self, **kwargs) -> None:
+        self.runtime = kwargs.get("runtime")
+
+    # ------------------------------------------------------------ repair
+
+    def request_replan(self, reason: str) -> None:
+        """Plan the goal again from the belief; the splice happens when the failure reaches us."""
+        rt = self.runtime
+        plan = rt.session.plan_one(self.goal, frozenset(rt.belief))
+        rt.stats["replans"] += 1
+        self.repairs += 1
+        self.pending = plan
+        rt.log.event("replan", plan=self.plan_id, goal=[str(g) for g in self.goal], reason=reason,
+                     steps=[s.name for s in plan.steps], planner=plan.planner, plan_s=round(plan.plan_s, 4))
+
+    def _splice(self, keep: int) -> None:
+        """Replace the children from ``keep`` on with the pending plan's subtrees."""
+        for child in list(self.children[keep:]):
+            self.remove_child(child)
+        for child in self._install(self.pending):
+            self.add_child(child)
+            if self.runtime is not None:
+                _setup_tree(child, self.runtime)
+        self.pending = None
+        self.current_child = self.children[keep]
+
+    def _still_valid(self) -> bool:
+        """Does the compiled plan still run from what the robot now believes?"""
+        state = frozenset(self.runtime.belief)
+        for step in self.plan.steps:
+            if not all(holds(state, p) for p in step.pre + step.internal_pre):
+                return False
+            state = apply_effects(state, step.effects)
+        return all(holds(state, g) for g in self.goal)
+
+    # ------------------------------------------------------------ ticking
+
+    def tick(self):
+        if self.status is not Status.RUNNING and self.runtime is not None:
+            self.repairs = 0
+            if not self._still_valid():
+                self.request_replan(reason="the belief changed since compile time")
+                self._splice(0)
+        for node in super().tick():
+            if node is not self and node.parent is self and node.status is Status.SUCCESS:
+                self.repairs = 0
+                self.executed.append(node.name)
+            if node is self and self.status is Status.FAILURE and self.pending is not None:
+                keep = self.children.index(self.current_child) if self.current_child in self.children else len(self.children)
+                self._splice(keep)
+                self.status = Status.RUNNING
+                self.feedback_message = f"retry: spliced {len(self.plan.steps)} steps"
+            if node is self and self.status is Status.SUCCESS and self.runtime is not None:
+                self.runtime.note_plan_success(self.plan_id)
+            yield node
+
+
+def _setup_tree(root: py_trees.behaviour.Behaviour, runtime) -> None:
+    for node in root.iterate():
+        node.setup(runtime=runtime)

@@ -1,0 +1,238 @@
+"""The ``vexm`` command line. Exit codes: 0 success, 1 the task failed, 2 bad input."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from vexm_bt.errors import VexmError
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line and exit code 2."""
+
+    def error(self, message: str):
+        raise VexmError(f"{self.prog}: {message}", fix=f"see '{self.prog} --help'")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="vexm", description="Behaviour-tree executive with visual execution monitoring.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("plan", help="plan a PDDL problem and print its steps, H, K, kind and T")
+    p.add_argument("domain")
+    p.add_argument("problem")
+    p.add_argument("--planner", default="fast-downward", choices=["fast-downward", "pyperplan"])
+    p.add_argument("--timeout", type=float, default=30.0, help="planner timeout in seconds")
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("goals", help="map a task sentence to its ordered goals")
+    p.add_argument("sentence")
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("tree", help="compile a YAML tree and print it")
+    p.add_argument("tree")
+    p.add_argument("--param", action="append", default=[], metavar="K=V")
+    p.add_argument("--planner", choices=["fast-downward", "pyperplan"])
+
+    p = sub.add_parser("run", help="run a YAML tree (or a PDDL pair) in a world")
+    p.add_argument("tree", nargs="?")
+    p.add_argument("--domain")
+    p.add_argument("--problem")
+    p.add_argument("--param", action="append", default=[], metavar="K=V")
+    p.add_argument("--world", default="symbolic", choices=["symbolic", "sim"])
+    p.add_argument("--checks", default=None, choices=["oracle", "vision"], help="who answers the checks in the sim world")
+    p.add_argument("--faults", default="", help="e.g. noop:0.3,flip:0.3 (symbolic)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--log", default=None, help="run folder (default runs/<tree>-<time>)")
+    p.add_argument("--rate", type=float, default=20.0, help="ticks per second (0: as fast as possible)")
+    p.add_argument("--max-ticks", type=int, default=100_000)
+    p.add_argument("--retries", type=int, default=10, help="repairs of one plan in a row before it gives up")
+    p.add_argument("--search-steps", type=int, default=30, help="steps one visual search may take")
+    p.add_argument("--planner", choices=["fast-downward", "pyperplan"])
+    p.add_argument("--plan-timeout", type=float, default=None)
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
+    p.add_argument("--quiet", action="store_true", help="no live view or event lines")
+
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return _COMMANDS[args.command](args)
+    except VexmError as exc:
+        print(f"vexm: error: {exc.render()}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+# ---------------------------------------------------------------- commands
+
+
+def cmd_plan(args) -> int:
+    from vexm_bt.planning.session import PlanningSession
+
+    session = PlanningSession(args.domain, args.problem, planner=args.planner, timeout=args.timeout)
+    plans = session.plan(session.goal)
+    steps = [s for p in plans for s in p.steps]
+    merged = session.plan_one(session.goal, session.initial_state) if len(plans) > 1 else plans[0]
+    if args.json:
+        out = merged.to_json()
+        out["plans"] = [p.to_json() for p in plans]
+        out["plan_s"] = round(sum(p.plan_s for p in plans), 4)
+        print(json.dumps(out))
+        return EXIT_OK
+    print(f"{len(steps)} steps by {args.planner} in {sum(p.plan_s for p in plans):.3f} s; {len(plans)} plan(s)")
+    for i, plan in enumerate(plans):
+        print(f"plan {i}: goal {' '.join(map(str, plan.goal))}")
+        for t, step in enumerate(plan.steps):
+            print(f"  {t:2d} [{step.kind.value:10s}] {step.name}   primal={step.primal}")
+            print(f"       H: {' '.join(map(str, step.pre)) or '-'}")
+            print(f"       K: {' '.join(map(str, step.post)) or '-'}")
+    print("T (rows s_0..s_n, failure last):")
+    for row in merged.transition:
+        print("  " + " ".join(f"{x:.0f}" for x in row))
+    return EXIT_OK
+
+
+def cmd_goals(args) -> int:
+    from vexm_bt.tasks import parse_task
+
+    task = parse_task(args.sentence)
+    if args.json:
+        print(json.dumps(task.to_json()))
+    else:
+        print(f"class {task.task_class}, object {task.object}" + (f", from {task.source}" if task.source else ""))
+        for i, goal in enumerate(task.goals, 1):
+            print(f"  G{i} {goal}")
+    return EXIT_OK
+
+
+def cmd_tree(args) -> int:
+    import py_trees
+
+    from vexm_bt.trees import load_tree, parse_params
+
+    loaded = load_tree(args.tree, parse_params(args.param), planner=args.planner)
+    print(py_trees.display.unicode_tree(loaded.root))
+    return EXIT_OK
+
+
+def _load_for_run(args):
+    from vexm_bt.trees import load_tree, parse_params, tree_for_problem
+
+    if args.tree and (args.domain or args.problem):
+        raise VexmError("give either a tree file or --domain and --problem, not both", fix="drop one")
+    if args.tree:
+        return load_tree(args.tree, parse_params(args.param), planner=args.planner, timeout=args.plan_timeout)
+    if not (args.domain and args.problem):
+        raise VexmError("nothing to run", fix="give a tree file, or --domain D --problem P")
+    if args.param:
+        raise VexmError("--param applies to tree files only", fix="drop --param or give a tree file")
+    return tree_for_problem(args.domain, args.problem, planner=args.planner, timeout=args.plan_timeout)
+
+
+def _make_world(args, loaded):
+    if args.world == "symbolic":
+        from vexm_bt.worlds.symbolic import SymbolicWorld
+
+        if args.checks:
+            raise VexmError("--checks applies to --world sim only", fix="drop --checks")
+        return SymbolicWorld(loaded.session, args.faults, seed=args.seed)
+    from vexm_bt.worlds.sim import SimWorld  # pybullet loads only when the sim is chosen
+
+    return SimWorld(seed=args.seed, init_atoms=set(loaded.session.initial_state), faults=args.faults,
+                    checks=args.checks or "oracle")
+
+
+def cmd_run(args) -> int:
+    from vexm_bt.executive import Executive
+    from vexm_bt.runlog import RunLog
+    from vexm_bt.runtime import Budgets, Runtime
+
+    if args.retries < 0 or args.search_steps < 1 or args.max_ticks < 1 or args.rate < 0:
+        raise VexmError("--retries, --search-steps, --max-ticks and --rate must be positive", fix="e.g. --retries 10")
+    loaded = _load_for_run(args)
+    world = _make_world(args, loaded)
+    folder = Path(args.log) if args.log else Path("runs") / f"{loaded.name}-{time.strftime('%Y%m%d-%H%M%S')}-s{args.seed}"
+    log = RunLog(folder)
+    runtime = Runtime(loaded.session, world, log, Budgets(search_steps=args.search_steps, retries=args.retries))
+    log.event("run_start", tree=str(loaded.source), params=loaded.params, world=world.name, faults=args.faults, seed=args.seed)
+    _log_plans(log, loaded.root)
+    executive = Executive(loaded.root, runtime, rate_hz=args.rate, max_ticks=args.max_ticks)
+    executive.setup()
+    live = sys.stdout.isatty() and not args.json and not args.quiet
+    try:
+        if live:
+            from vexm_bt.view import LiveView
+
+            with LiveView(f"vexm run {loaded.name} ({world.name})") as view:
+                executive.on_tick = view.update
+                result = executive.run()
+        else:
+            if not args.json and not args.quiet:
+                from vexm_bt.view import PlainView
+
+                PlainView(log, sys.stdout)
+            result = executive.run()
+    finally:
+        world.close()
+    summary = _summary(result, runtime, loaded, args, folder)
+    log.write_summary(summary)
+    log.close()
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{result.status}: {summary['actions_executed']} actions, {summary['checks']} checks, "
+              f"{summary['failures_detected']} failures detected, {summary['searches']} searches, "
+              f"{summary['replans']} replans, faults {summary['faults_detected']}/{summary['faults_injected']} detected, "
+              f"{summary['faults_recovered']} recovered; {result.ticks} ticks in {result.wall_s:.2f} s; log {folder}")
+    return EXIT_OK if result.success else EXIT_FAILED
+
+
+def _log_plans(log, root) -> None:
+    from vexm_bt.bt.plan_node import PlanNode
+
+    for node in root.iterate():
+        if isinstance(node, PlanNode):
+            log.event("plan", plan=node.plan_id, goal=[str(g) for g in node.goal], planner=node.plan.planner,
+                      plan_s=round(node.plan.plan_s, 4), steps=[s.name for s in node.plan.steps],
+                      kinds=[s.kind.value for s in node.plan.steps])
+
+
+def _summary(result, runtime, loaded, args, folder) -> dict:
+    stats, faults = runtime.stats, runtime.faults
+    return {
+        "success": result.success,
+        "status": result.status,
+        "actions_executed": stats["actions_executed"],
+        "checks": stats["checks"],
+        "failures_detected": stats["failures_detected"],
+        "searches": stats["searches"],
+        "replans": stats["replans"],
+        "ticks": result.ticks,
+        "wall_s": round(result.wall_s, 3),
+        "faults_injected": len(faults),
+        "faults_detected": sum(f["detected"] for f in faults),
+        "faults_recovered": sum(f["recovered"] for f in faults),
+        "faults_without_effect": stats["faults_without_effect"],
+        "false_alarms": stats["false_alarms"],
+        "faults": faults,
+        "tree": str(loaded.source),
+        "params": loaded.params,
+        "world": runtime.world.name,
+        "seed": args.seed,
+        "log": str(folder),
+    }
+
+
+_COMMANDS = {"plan": cmd_plan, "goals": cmd_goals, "tree": cmd_tree, "run": cmd_run}
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Device drivers: the Pioneer base, the Jaco arm, the PTU head and the RGB-D camera."""

@@ -1,0 +1,93 @@
+"""The robot language: which predicates are sensed, which actions are supply or egocentric.
+
+A domain directory may hold a ``language.yaml`` beside its ``domain.pddl``. Without one (the
+IPC suite), every predicate is sensed and every action is a supply action, with the primal
+object guessed as the argument the effects mention most.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import yaml
+
+from vexm_bt.atoms import Literal, parse_literal
+from vexm_bt.errors import VexmError
+from vexm_bt.planning.steps import ActionKind
+
+
+@dataclasses.dataclass(frozen=True)
+class ActionInfo:
+    kind: ActionKind
+    primal: str | None = None  # parameter name, e.g. "?x"
+    fault: tuple[Literal, ...] = ()  # literals over parameters, applied by a flip fault
+
+
+@dataclasses.dataclass
+class Language:
+    """What the language file says; defaults stand in for whatever it leaves out."""
+
+    source: str | None = None
+    internal: frozenset[str] = frozenset()
+    actions: dict[str, ActionInfo] = dataclasses.field(default_factory=dict)
+
+    @property
+    def declared(self) -> bool:
+        """True when a language file was found (the lab), False for a bare PDDL domain."""
+        return self.source is not None
+
+    def is_sensed(self, predicate: str) -> bool:
+        return predicate not in self.internal
+
+    def action(self, name: str) -> ActionInfo:
+        return self.actions.get(name, ActionInfo(ActionKind.SUPPLY))
+
+
+def language_path_for(domain_path: Path) -> Path:
+    return Path(domain_path).with_name("language.yaml")
+
+
+def load_language(domain_path: Path, predicates: set[str], actions: dict[str, list[str]]) -> Language:
+    """Read the language file beside ``domain_path``; validate it against the domain."""
+    path = language_path_for(domain_path)
+    if not path.exists():
+        return Language()
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        raise VexmError(f"invalid YAML: {getattr(exc, 'problem', exc)}", source=str(path),
+                        line=mark.line + 1 if mark else None, fix="check indentation and quoting") from None
+    if not isinstance(data, dict):
+        raise VexmError("expected a mapping with keys 'predicates' and 'actions'", source=str(path))
+    unknown_keys = set(data) - {"predicates", "actions"}
+    if unknown_keys:
+        raise VexmError(f"unknown key {sorted(unknown_keys)[0]!r}", source=str(path), fix="use 'predicates' and 'actions'")
+    internal = set()
+    for name, role in (data.get("predicates") or {}).items():
+        name = str(name).lower()
+        if name not in predicates:
+            raise VexmError(f"predicate {name!r} is not in the domain", source=str(path), fix=f"use one of {sorted(predicates)}")
+        if role not in ("sensed", "internal"):
+            raise VexmError(f"predicate {name!r} has role {role!r}", source=str(path), fix="write 'sensed' or 'internal'")
+        if role == "internal":
+            internal.add(name)
+    infos: dict[str, ActionInfo] = {}
+    for name, spec in (data.get("actions") or {}).items():
+        name = str(name).lower()
+        if name not in actions:
+            raise VexmError(f"action {name!r} is not in the domain", source=str(path), fix=f"use one of {sorted(actions)}")
+        spec = spec or {}
+        try:
+            kind = ActionKind(spec.get("kind", "supply"))
+        except ValueError:
+            raise VexmError(f"action {name!r} has kind {spec.get('kind')!r}", source=str(path),
+                            fix="write 'supply' or 'egocentric'") from None
+        primal = spec.get("primal")
+        if primal is not None and primal not in actions[name]:
+            raise VexmError(f"action {name!r}: primal {primal!r} is not a parameter", source=str(path),
+                            fix=f"use one of {actions[name]}")
+        fault = tuple(parse_literal(text) for text in spec.get("fault", []))
+        infos[name] = ActionInfo(kind, primal, fault)
+    return Language(str(path), frozenset(internal), infos)

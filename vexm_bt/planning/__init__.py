@@ -1,0 +1,1 @@
+"""Planning: read PDDL, solve it, and parse the plan into monitored steps."""
