@@ -146,8 +146,9 @@ def _make_world(args, loaded):
         return SymbolicWorld(loaded.session, args.faults, seed=args.seed)
     from vexm_bt.worlds.sim import SimWorld  # pybullet loads only when the sim is chosen
 
-    return SimWorld(seed=args.seed, init_atoms=set(loaded.session.initial_state), faults=args.faults,
-                    checks=args.checks or "oracle")
+    return SimWorld(
+        seed=args.seed, init_atoms=set(loaded.session.initial_state), faults=args.faults, checks=args.checks or "oracle"
+    )
 
 
 def cmd_run(args) -> int:
@@ -188,10 +189,12 @@ def cmd_run(args) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        print(f"{result.status}: {summary['actions_executed']} actions, {summary['checks']} checks, "
-              f"{summary['failures_detected']} failures detected, {summary['searches']} searches, "
-              f"{summary['replans']} replans, faults {summary['faults_detected']}/{summary['faults_injected']} detected, "
-              f"{summary['faults_recovered']} recovered; {result.ticks} ticks in {result.wall_s:.2f} s; log {folder}")
+        print(
+            f"{result.status}: {summary['actions_executed']} actions, {summary['checks']} checks, "
+            f"{summary['failures_detected']} failures detected, {summary['searches']} searches, "
+            f"{summary['replans']} replans, faults {summary['faults_detected']}/{summary['faults_injected']} detected, "
+            f"{summary['faults_recovered']} recovered; {result.ticks} ticks in {result.wall_s:.2f} s; log {folder}"
+        )
     return EXIT_OK if result.success else EXIT_FAILED
 
 
@@ -200,9 +203,15 @@ def _log_plans(log, root) -> None:
 
     for node in root.iterate():
         if isinstance(node, PlanNode):
-            log.event("plan", plan=node.plan_id, goal=[str(g) for g in node.goal], planner=node.plan.planner,
-                      plan_s=round(node.plan.plan_s, 4), steps=[s.name for s in node.plan.steps],
-                      kinds=[s.kind.value for s in node.plan.steps])
+            log.event(
+                "plan",
+                plan=node.plan_id,
+                goal=[str(g) for g in node.goal],
+                planner=node.plan.planner,
+                plan_s=round(node.plan.plan_s, 4),
+                steps=[s.name for s in node.plan.steps],
+                kinds=[s.kind.value for s in node.plan.steps],
+            )
 
 
 def _summary(result, runtime, loaded, args, folder) -> dict:

@@ -24,8 +24,14 @@ class RunResult:
 class Executive:
     """Owns the tick loop; the view (if any) is told after every tick."""
 
-    def __init__(self, root: py_trees.behaviour.Behaviour, runtime: Runtime, rate_hz: float = 20.0,
-                 max_ticks: int = 100_000, on_tick: Callable[[Executive], None] | None = None):
+    def __init__(
+        self,
+        root: py_trees.behaviour.Behaviour,
+        runtime: Runtime,
+        rate_hz: float = 20.0,
+        max_ticks: int = 100_000,
+        on_tick: Callable[[Executive], None] | None = None,
+    ):
         self.root, self.runtime = root, runtime
         self.period = 1.0 / rate_hz if rate_hz > 0 else 0.0
         self.max_ticks, self.on_tick = max_ticks, on_tick

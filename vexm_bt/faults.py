@@ -15,15 +15,16 @@ def parse_fault_spec(spec: str | None, kinds: tuple[str, ...], option: str = "--
         kind, sep, value = part.partition(":")
         kind = kind.strip().lower()
         if kind not in kinds:
-            raise VexmError(f"unknown fault kind {kind!r} in {option} {spec!r}",
-                            fix=f"use kind:P with kind one of {', '.join(kinds)}, e.g. {kinds[0]}:0.2")
+            raise VexmError(
+                f"unknown fault kind {kind!r} in {option} {spec!r}",
+                fix=f"use kind:P with kind one of {', '.join(kinds)}, e.g. {kinds[0]}:0.2",
+            )
         try:
             probability = float(value) if sep else float("nan")
         except ValueError:
             probability = float("nan")
         if not 0.0 <= probability <= 1.0:
-            raise VexmError(f"fault {part!r} in {option} needs a probability in [0, 1]",
-                            fix=f"write it as {kind}:0.2")
+            raise VexmError(f"fault {part!r} in {option} needs a probability in [0, 1]", fix=f"write it as {kind}:0.2")
         if kind in out:
             raise VexmError(f"fault kind {kind!r} given twice in {option} {spec!r}", fix="give each kind once")
         out[kind] = probability

@@ -57,8 +57,12 @@ def load_language(domain_path: Path, predicates: set[str], actions: dict[str, li
         data = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
-        raise VexmError(f"invalid YAML: {getattr(exc, 'problem', exc)}", source=str(path),
-                        line=mark.line + 1 if mark else None, fix="check indentation and quoting") from None
+        raise VexmError(
+            f"invalid YAML: {getattr(exc, 'problem', exc)}",
+            source=str(path),
+            line=mark.line + 1 if mark else None,
+            fix="check indentation and quoting",
+        ) from None
     if not isinstance(data, dict):
         raise VexmError("expected a mapping with keys 'predicates' and 'actions'", source=str(path))
     unknown_keys = set(data) - {"predicates", "actions"}
@@ -82,12 +86,14 @@ def load_language(domain_path: Path, predicates: set[str], actions: dict[str, li
         try:
             kind = ActionKind(spec.get("kind", "supply"))
         except ValueError:
-            raise VexmError(f"action {name!r} has kind {spec.get('kind')!r}", source=str(path),
-                            fix="write 'supply' or 'egocentric'") from None
+            raise VexmError(
+                f"action {name!r} has kind {spec.get('kind')!r}", source=str(path), fix="write 'supply' or 'egocentric'"
+            ) from None
         primal = spec.get("primal")
         if primal is not None and primal not in actions[name]:
-            raise VexmError(f"action {name!r}: primal {primal!r} is not a parameter", source=str(path),
-                            fix=f"use one of {actions[name]}")
+            raise VexmError(
+                f"action {name!r}: primal {primal!r} is not a parameter", source=str(path), fix=f"use one of {actions[name]}"
+            )
         fault = tuple(parse_literal(text) for text in spec.get("fault", []))
         infos[name] = ActionInfo(kind, primal, fault)
     return Language(str(path), frozenset(internal), infos)

@@ -39,9 +39,7 @@ def _check_n_actions(n_actions: int) -> int:
     try:
         n = operator.index(n_actions)
     except TypeError:
-        raise TypeError(
-            f"n_actions must be an int, got {type(n_actions).__name__}"
-        ) from None
+        raise TypeError(f"n_actions must be an int, got {type(n_actions).__name__}") from None
     if n < 0:
         raise ValueError(f"n_actions must be >= 0, got {n}")
     return n
@@ -81,21 +79,19 @@ def condition_loss(probabilities: Sequence[float], negated: Sequence[bool]) -> f
     probs = list(probabilities)
     flags = list(negated)
     if len(probs) != len(flags):
-        raise ValueError(
-            "probabilities and negated must have the same length, "
-            f"got {len(probs)} and {len(flags)}"
-        )
+        raise ValueError(f"probabilities and negated must have the same length, got {len(probs)} and {len(flags)}")
     if not probs:
         return 0.0
     total = 0.0
     for i, (p, neg) in enumerate(zip(probs, flags)):
+        if type(p) is float and type(neg) is bool and 0.0 <= p <= 1.0:  # the common case, checked cheaply
+            total += p if neg else 1.0 - p
+            continue
         if isinstance(p, (bool, np.bool_)) or not isinstance(p, numbers.Real):
             raise TypeError(f"atom {i}: probability must be a real number, got {p!r}")
         p = float(p)
         if not math.isfinite(p) or not 0.0 <= p <= 1.0:
-            raise ValueError(
-                f"atom {i}: probability must be finite and in [0, 1], got {p!r}"
-            )
+            raise ValueError(f"atom {i}: probability must be finite and in [0, 1], got {p!r}")
         if not isinstance(neg, (bool, np.bool_)):
             raise TypeError(f"atom {i}: negated must be a bool, got {neg!r}")
         p_expected = 1.0 - p if neg else p
@@ -113,9 +109,7 @@ class Monitor:
         self._t0.setflags(write=False)
         self._mats = {"pre": self._t0.copy(), "post": self._t0.copy()}
         # Loss of the latest check per step and phase; None = not checked yet.
-        self._losses: dict[str, list[float | None]] = {
-            phase: [None] * self.n_states for phase in PHASES
-        }
+        self._losses: dict[str, list[float | None]] = {phase: [None] * self.n_states for phase in PHASES}
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -202,6 +196,10 @@ class Monitor:
         t = self._check_t(t)
         phase = self._check_phase(phase, PHASES)
         loss = self._check_loss(loss)
+        if loss == 0.0 and not self._losses["pre"][t] and not self._losses["post"][t]:
+            # every check of this step held so far: both rows are T0's, nothing to compute
+            self._losses[phase][t] = loss
+            return self._t0[t].copy()
         new_row = (1.0 - loss) * self._t0[t]
         new_row[self.failure_index] += loss
         self._mats[phase][t] = new_row
@@ -231,12 +229,16 @@ class Monitor:
         """
         t = self._check_t(t)
         view = self._check_phase(phase, _VIEWS)
+        if not self._losses["pre"][t] and not self._losses["post"][t]:
+            return False  # no evidence against the step: its rows are T0's, which never search
         r = self.row(t) if view == "combined" else self._mats[view][t]
         return bool(r[self.failure_index] > r[self.next_index(t)])
 
     # ------------------------------------------------------------- validation
     def _check_t(self, t: int) -> int:
         """Return t as an int if it indexes a plan state 0..n, else raise."""
+        if type(t) is int and 0 <= t <= self._n_actions:  # the common case, checked cheaply
+            return t
         if isinstance(t, (bool, np.bool_)):
             raise TypeError(f"step t must be an int, not bool ({t!r})")
         try:
@@ -254,14 +256,14 @@ class Monitor:
     def _check_phase(phase: str, allowed: tuple[str, ...]) -> str:
         """Return phase if it is one of ``allowed``, else raise ValueError."""
         if phase not in allowed:
-            raise ValueError(
-                f"unknown phase {phase!r}: expected one of {', '.join(allowed)}"
-            )
+            raise ValueError(f"unknown phase {phase!r}: expected one of {', '.join(allowed)}")
         return phase
 
     @staticmethod
     def _check_loss(loss: float) -> float:
         """Return loss as a float if it is a finite real in [0, 1], else raise."""
+        if type(loss) is float and 0.0 <= loss <= 1.0:  # the common case, checked cheaply
+            return loss
         if isinstance(loss, (bool, np.bool_)) or not isinstance(loss, numbers.Real):
             raise TypeError(f"loss must be a real number in [0, 1], got {loss!r}")
         value = float(loss)

@@ -27,15 +27,17 @@ class RunLog:
                 self.folder.mkdir(parents=True, exist_ok=True)
                 self._file = open(self.folder / "events.jsonl", "a", encoding="utf-8")
             except OSError as exc:
-                raise VexmError(f"cannot write the run folder: {exc.strerror}", source=str(self.folder),
-                                fix="choose a writable --log folder") from None
+                raise VexmError(
+                    f"cannot write the run folder: {exc.strerror}", source=str(self.folder), fix="choose a writable --log folder"
+                ) from None
 
     def event(self, name: str, /, **fields: Any) -> dict[str, Any]:
         record = {"t": round(time.time() - self.started, 4), "event": name, **fields}
         self.recent.append(record)
-        self.counts[name] = self.counts.get(name, 0) + 1
+        counts = self.counts
+        counts[name] = counts.get(name, 0) + 1
         if self._file is not None:
-            self._file.write(json.dumps(record, default=str) + "\n")
+            self._file.write(json.dumps(record, default=_plain) + "\n")
             self._file.flush()  # a crash or Ctrl-C must not lose what happened
         for listener in self.listeners:
             listener(record)
@@ -46,13 +48,20 @@ class RunLog:
             return
         path = self.folder / "summary.json"
         tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(summary, indent=2, default=str))
+        tmp.write_text(json.dumps(summary, indent=2, default=_plain))
         os.replace(tmp, path)  # never a half-written summary
 
     def close(self) -> None:
         if self._file is not None:
             self._file.close()
             self._file = None
+
+
+def _plain(value: Any) -> Any:
+    """numpy scalars and arrays as JSON numbers and lists; anything else as its string."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    return str(value)
 
 
 def read_events(folder: str | Path) -> list[dict[str, Any]]:

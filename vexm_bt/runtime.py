@@ -36,14 +36,14 @@ class Runtime:
 
     # ------------------------------------------------------------ belief
 
-    def believe(self, literals: Iterable[tuple[Literal, bool]]) -> None:
-        """Write checked or perceived truths into the belief."""
-        for literal, truth in literals:
-            (self.belief.add if truth else self.belief.discard)(literal.atom)
-
-    def apply_internal(self, effects: Iterable[Literal]) -> None:
+    def apply_literals(self, effects: Iterable[Literal]) -> None:
+        """Make each literal true in the belief (bookkeeping effects, or atoms a check saw)."""
+        belief = self.belief
         for e in effects:
-            (self.belief.add if e.positive else self.belief.discard)(e.atom)
+            if e.positive:
+                belief.add(e.atom)
+            else:
+                belief.discard(e.atom)
 
     # ------------------------------------------------------------ faults
 

@@ -37,9 +37,7 @@ KINDS = {
         "chair": "chair, seat, stool",
         "floor": "floor, ground",
     },
-    "container": {
-        "toolbox": "toolbox, tool box, box, tool chest, toolkit, tool kit, tool case"
-    },
+    "container": {"toolbox": "toolbox, tool box, box, tool chest, toolkit, tool kit, tool case"},
     "fixture": {
         "door": "door, doorway",
         "tvmonitor": "tvmonitor, tv monitor, tv, television, monitor, screen",
@@ -52,10 +50,7 @@ KINDS = {
 }
 KIND_OF = {name: kind for kind, names in KINDS.items() for name in names}
 PHRASES = {
-    tuple(phrase.split()): name
-    for names in KINDS.values()
-    for name, phrases in names.items()
-    for phrase in phrases.split(", ")
+    tuple(phrase.split()): name for names in KINDS.values() for name, phrases in names.items() for phrase in phrases.split(", ")
 }
 ITEMS = sorted(KINDS["item"])
 
@@ -184,9 +179,7 @@ def load_corpus() -> list[tuple[str, str]]:
 def make_pipeline() -> Pipeline:
     """An untrained bag-of-words multinomial naive Bayes classifier."""
     # Unigrams: with bigrams too, leave-one-out accuracy fell (0.98 from 0.996) and p got more overconfident.
-    vectorizer = CountVectorizer(
-        tokenizer=features, lowercase=False, token_pattern=None
-    )
+    vectorizer = CountVectorizer(tokenizer=features, lowercase=False, token_pattern=None)
     return Pipeline([("bow", vectorizer), ("nb", MultinomialNB())])
 
 
@@ -246,9 +239,7 @@ def parse_task(sentence: str) -> TaskGoals:
         return TaskError(f'could not map "{shown}" to a task: {understood}', fix=fix)
 
     if not shown:
-        raise fail(
-            "the sentence is empty", "say e.g. 'bring me the cup from the table'"
-        )
+        raise fail("the sentence is empty", "say e.g. 'bring me the cup from the table'")
     task_class, p, evidence = classify(sentence)
     guess = f"understood class '{task_class}' (p={p:.2f})"
     if not evidence:
@@ -265,11 +256,7 @@ def parse_task(sentence: str) -> TaskGoals:
     mentions = _mentions(tokens(sentence))
     items = list(dict.fromkeys(m.name for m in mentions if m.kind == "item"))
     if not items:
-        direct = [
-            m
-            for m in mentions
-            if m.kind != "item" and m.name != "person" and m.prep is None
-        ]
+        direct = [m for m in mentions if m.kind != "item" and m.name != "person" and m.prep is None]
         if direct:
             raise fail(
                 f"{guess} of '{direct[0].name}', but a {direct[0].kind} cannot be grasped",
@@ -285,11 +272,7 @@ def parse_task(sentence: str) -> TaskGoals:
     understood = f"{guess} of '{obj}'"
 
     # People are the recipient whatever their preposition; only places have roles.
-    roles = [
-        (m.name, _role(m, task_class))
-        for m in mentions
-        if m.kind not in ("item", "agent")
-    ]
+    roles = [(m.name, _role(m, task_class)) for m in mentions if m.kind not in ("item", "agent")]
     sources = list(dict.fromkeys(name for name, role in roles if role == "source"))
     targets = list(dict.fromkeys(name for name, role in roles if role == "destination"))
     if len(sources) > 1:

@@ -25,7 +25,6 @@ from __future__ import annotations
 import dataclasses
 import re
 from pathlib import Path
-from typing import Any
 
 import py_trees
 import yaml
@@ -73,27 +72,37 @@ def parse_params(pairs: list[str] | None) -> dict[str, str]:
     return out
 
 
-def load_tree(path: str | Path, params: dict[str, str] | None = None, planner: str | None = None,
-              timeout: float | None = None) -> LoadedTree:
+def load_tree(
+    path: str | Path, params: dict[str, str] | None = None, planner: str | None = None, timeout: float | None = None
+) -> LoadedTree:
     """Read, validate and compile a tree file; every error names the file, the line and the fix."""
     path = Path(path)
     doc = _compose(path)
     top = _mapping(doc, path, "the tree file")
     for key, (knode, _) in top.items():
         if key not in _TOP:
-            raise TreeError(f"unknown top-level key {key!r}", source=str(path), line=_line(knode),
-                            fix=f"use {', '.join(sorted(_TOP))}")
+            raise TreeError(
+                f"unknown top-level key {key!r}", source=str(path), line=_line(knode), fix=f"use {', '.join(sorted(_TOP))}"
+            )
     values = _resolve_params(top, params or {}, path)
     for required in ("domain", "problem", "root"):
         if required not in top:
-            raise TreeError(f"missing top-level key {required!r}", source=str(path), line=1,
-                            fix=f"add '{required}:' (see the tree schema in the README)")
+            raise TreeError(
+                f"missing top-level key {required!r}",
+                source=str(path),
+                line=1,
+                fix=f"add '{required}:' (see the tree schema in the README)",
+            )
     domain = _path_value(top["domain"][1], values, path)
     problem = _path_value(top["problem"][1], values, path)
     for key, file in (("domain", domain), ("problem", problem)):
         if not file.is_file():
-            raise TreeError(f"{key} file {file} not found", source=str(path), line=_line(top[key][1]),
-                            fix="check the path (relative to the tree file) and the parameters in it")
+            raise TreeError(
+                f"{key} file {file} not found",
+                source=str(path),
+                line=_line(top[key][1]),
+                fix="check the path (relative to the tree file) and the parameters in it",
+            )
     kwargs = {"planner": planner} if planner else {}
     if timeout:
         kwargs["timeout"] = timeout
@@ -104,8 +113,9 @@ def load_tree(path: str | Path, params: dict[str, str] | None = None, planner: s
     return LoadedTree(name, root, session, values, path)
 
 
-def tree_for_problem(domain: str | Path, problem: str | Path, planner: str | None = None,
-                     timeout: float | None = None) -> LoadedTree:
+def tree_for_problem(
+    domain: str | Path, problem: str | Path, planner: str | None = None, timeout: float | None = None
+) -> LoadedTree:
     """A tree for a bare PDDL pair: the problem's goal as one plan."""
     kwargs = {"planner": planner} if planner else {}
     if timeout:
@@ -128,8 +138,12 @@ def _compose(path: Path) -> yaml.Node:
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise TreeError(f"malformed YAML: {problem}", source=str(path), line=mark.line + 1 if mark else None,
-                        fix="check indentation, colons and quotes") from None
+        raise TreeError(
+            f"malformed YAML: {problem}",
+            source=str(path),
+            line=mark.line + 1 if mark else None,
+            fix="check indentation, colons and quotes",
+        ) from None
     if node is None:
         raise TreeError("the tree file is empty", source=str(path), fix="write a tree (see the README's tree schema)")
     return node
@@ -163,8 +177,12 @@ def _scalar(node: yaml.Node, values: dict[str, str], path: Path, what: str = "va
     def sub(match: re.Match) -> str:
         name = match.group(1)
         if name not in values:
-            raise TreeError(f"unknown parameter {{{name}}}", source=str(path), line=_line(node),
-                            fix=f"declare it under 'params:' or use one of {sorted(values) or 'none'}")
+            raise TreeError(
+                f"unknown parameter {{{name}}}",
+                source=str(path),
+                line=_line(node),
+                fix=f"declare it under 'params:' or use one of {sorted(values) or 'none'}",
+            )
         return values[name]
 
     return _PARAM.sub(sub, text)
@@ -180,8 +198,11 @@ def _resolve_params(top, given: dict[str, str], path: Path) -> dict[str, str]:
     values: dict[str, str] = {}
     for name, (knode, vnode) in declared.items():
         spec = _mapping(vnode, path, f"parameter {name!r}") if isinstance(vnode, yaml.MappingNode) else None
-        default = _raw_scalar(spec["default"][1], path) if spec and "default" in spec else (
-            None if spec is not None else _raw_scalar(vnode, path))
+        default = (
+            _raw_scalar(spec["default"][1], path)
+            if spec and "default" in spec
+            else (None if spec is not None else _raw_scalar(vnode, path))
+        )
         choices = None
         if spec and "choices" in spec:
             cnode = spec["choices"][1]
@@ -190,16 +211,28 @@ def _resolve_params(top, given: dict[str, str], path: Path) -> dict[str, str]:
             choices = [_raw_scalar(c, path) for c in cnode.value]
         value = given.get(name, default)
         if value is None:
-            raise TreeError(f"parameter {name!r} has no value", source=str(path), line=_line(knode),
-                            fix=f"pass --param {name}=VALUE or give it a default")
+            raise TreeError(
+                f"parameter {name!r} has no value",
+                source=str(path),
+                line=_line(knode),
+                fix=f"pass --param {name}=VALUE or give it a default",
+            )
         if choices is not None and value not in choices:
-            raise TreeError(f"parameter {name}={value!r} is not one of {', '.join(choices)}", source=str(path),
-                            line=_line(knode), fix=f"pass --param {name}=<one of {', '.join(choices)}>")
+            raise TreeError(
+                f"parameter {name}={value!r} is not one of {', '.join(choices)}",
+                source=str(path),
+                line=_line(knode),
+                fix=f"pass --param {name}=<one of {', '.join(choices)}>",
+            )
         values[name] = value
     unknown = sorted(set(given) - set(values))
     if unknown:
-        raise TreeError(f"unknown parameter {unknown[0]!r}", source=str(path), line=_line(top["params"][0]) if "params" in top else 1,
-                        fix=f"this tree takes {', '.join(sorted(values)) or 'no parameters'}")
+        raise TreeError(
+            f"unknown parameter {unknown[0]!r}",
+            source=str(path),
+            line=_line(top["params"][0]) if "params" in top else 1,
+            fix=f"this tree takes {', '.join(sorted(values)) or 'no parameters'}",
+        )
     return values
 
 
@@ -217,12 +250,17 @@ class _Builder:
     def build(self, node: yaml.Node, values: dict[str, str], path: Path) -> py_trees.behaviour.Behaviour:
         fields = _mapping(node, path, "a tree node")
         if len(fields) != 1:
-            raise TreeError(f"a node has exactly one type key, found {', '.join(fields) or 'none'}", source=str(path),
-                            line=_line(node), fix=f"use one of {', '.join(NODE_TYPES)}")
-        (kind, (knode, body)), = fields.items()
+            raise TreeError(
+                f"a node has exactly one type key, found {', '.join(fields) or 'none'}",
+                source=str(path),
+                line=_line(node),
+                fix=f"use one of {', '.join(NODE_TYPES)}",
+            )
+        ((kind, (knode, body)),) = fields.items()
         if kind not in NODE_TYPES:
-            raise TreeError(f"unknown node type {kind!r}", source=str(path), line=_line(knode),
-                            fix=f"use one of {', '.join(NODE_TYPES)}")
+            raise TreeError(
+                f"unknown node type {kind!r}", source=str(path), line=_line(knode), fix=f"use one of {', '.join(NODE_TYPES)}"
+            )
         if kind == "plan" and isinstance(body, yaml.ScalarNode):
             spec = {"task": (knode, body)}  # shorthand: plan: "take the cup to the person"
         else:
@@ -230,12 +268,14 @@ class _Builder:
         allowed = _FIELDS[kind]
         for key, (k, _) in spec.items():
             if key not in allowed:
-                raise TreeError(f"{kind} has no field {key!r}", source=str(path), line=_line(k),
-                                fix=f"{kind} takes {', '.join(allowed)}")
+                raise TreeError(
+                    f"{kind} has no field {key!r}", source=str(path), line=_line(k), fix=f"{kind} takes {', '.join(allowed)}"
+                )
         for key, required in allowed.items():
             if required and key not in spec:
-                raise TreeError(f"{kind} needs a {key!r} field", source=str(path), line=_line(knode),
-                                fix=f"add '{key}:' to the {kind} node")
+                raise TreeError(
+                    f"{kind} needs a {key!r} field", source=str(path), line=_line(knode), fix=f"add '{key}:' to the {kind} node"
+                )
         try:
             return getattr(self, f"_{kind}")(spec, values, path, knode)
         except VexmError as exc:
@@ -249,8 +289,9 @@ class _Builder:
     def _children(self, spec, values, path) -> list[py_trees.behaviour.Behaviour]:
         cnode = spec["children"][1]
         if not isinstance(cnode, yaml.SequenceNode) or not cnode.value:
-            raise TreeError("children must be a non-empty list", source=str(path), line=_line(cnode),
-                            fix="list the child nodes with '- '")
+            raise TreeError(
+                "children must be a non-empty list", source=str(path), line=_line(cnode), fix="list the child nodes with '- '"
+            )
         return [self.build(c, values, path) for c in cnode.value]
 
     def _bool(self, spec, key, values, path, default: bool) -> bool:
@@ -268,27 +309,36 @@ class _Builder:
         except ValueError:
             value = None
         if value is None or value <= 0:
-            raise TreeError(f"{key} must be a positive {cast.__name__}, got {text!r}", source=str(path),
-                            line=_line(spec[key][1]), fix=f"write e.g. {key}: 3")
+            raise TreeError(
+                f"{key} must be a positive {cast.__name__}, got {text!r}",
+                source=str(path),
+                line=_line(spec[key][1]),
+                fix=f"write e.g. {key}: 3",
+            )
         return value
 
     def _sequence(self, spec, values, path, knode):
-        return py_trees.composites.Sequence(self._name(spec, values, path, "sequence"),
-                                            memory=self._bool(spec, "memory", values, path, True),
-                                            children=self._children(spec, values, path))
+        return py_trees.composites.Sequence(
+            self._name(spec, values, path, "sequence"),
+            memory=self._bool(spec, "memory", values, path, True),
+            children=self._children(spec, values, path),
+        )
 
     def _selector(self, spec, values, path, knode):
-        return py_trees.composites.Selector(self._name(spec, values, path, "selector"),
-                                            memory=self._bool(spec, "memory", values, path, True),
-                                            children=self._children(spec, values, path))
+        return py_trees.composites.Selector(
+            self._name(spec, values, path, "selector"),
+            memory=self._bool(spec, "memory", values, path, True),
+            children=self._children(spec, values, path),
+        )
 
     def _parallel(self, spec, values, path, knode):
         policy = _scalar(spec["policy"][1], values, path) if "policy" in spec else "all"
         policies = {"all": py_trees.common.ParallelPolicy.SuccessOnAll, "one": py_trees.common.ParallelPolicy.SuccessOnOne}
         if policy not in policies:
             raise TreeError(f"parallel policy {policy!r}", source=str(path), line=_line(spec["policy"][1]), fix="use all or one")
-        return py_trees.composites.Parallel(self._name(spec, values, path, "parallel"), policy=policies[policy](),
-                                            children=self._children(spec, values, path))
+        return py_trees.composites.Parallel(
+            self._name(spec, values, path, "parallel"), policy=policies[policy](), children=self._children(spec, values, path)
+        )
 
     def _atoms(self, node, values, path) -> list[Literal]:
         items = node.value if isinstance(node, yaml.SequenceNode) else [node]
@@ -306,8 +356,12 @@ class _Builder:
         from vexm_bt.bt.compiler import compile_goals
 
         if ("goal" in spec) == ("task" in spec):
-            raise TreeError("a plan node needs exactly one of 'goal' or 'task'", source=str(path), line=_line(knode),
-                            fix="write goal: (holding robot cup)  or  task: \"bring the cup to the person\"")
+            raise TreeError(
+                "a plan node needs exactly one of 'goal' or 'task'",
+                source=str(path),
+                line=_line(knode),
+                fix='write goal: (holding robot cup)  or  task: "bring the cup to the person"',
+            )
         if "goal" in spec:
             goals = [self._atoms(spec["goal"][1], values, path)]
             label = "plan"
@@ -352,8 +406,12 @@ class _Builder:
 
         target = _scalar(spec["object"][1], values, path)
         if target not in self.session.objects:
-            raise TreeError(f"unknown object {target!r}", source=str(path), line=_line(spec["object"][1]),
-                            fix=f"use one of {', '.join(sorted(self.session.objects))}")
+            raise TreeError(
+                f"unknown object {target!r}",
+                source=str(path),
+                line=_line(spec["object"][1]),
+                fix=f"use one of {', '.join(sorted(self.session.objects))}",
+            )
         return standalone_search(self._name(spec, values, path, f"search {target}"), target)
 
     def _retry(self, spec, values, path, knode):
@@ -369,10 +427,12 @@ class _Builder:
     def _include(self, spec, values, path, knode):
         file = _path_value(spec["file"][1], values, path)
         if file.resolve() in self.including:
-            raise TreeError(f"include cycle through {file}", source=str(path), line=_line(knode), fix="remove the circular include")
+            raise TreeError(
+                f"include cycle through {file}", source=str(path), line=_line(knode), fix="remove the circular include"
+            )
         given = dict(values)
         if "params" in spec:
-            for key, (k, v) in _mapping(spec["params"][1], path, "include params").items():
+            for key, (_, v) in _mapping(spec["params"][1], path, "include params").items():
                 given[key] = _scalar(v, values, path)
         doc = _compose(file)
         top = _mapping(doc, file, "the included tree file")

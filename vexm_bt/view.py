@@ -18,7 +18,12 @@ from rich.table import Table
 from rich.text import Text
 from rich.tree import Tree
 
-_STYLE = {Status.SUCCESS: ("✓", "green"), Status.FAILURE: ("✗", "red"), Status.RUNNING: ("*", "yellow"), Status.INVALID: ("·", "dim")}
+_STYLE = {
+    Status.SUCCESS: ("✓", "green"),
+    Status.FAILURE: ("✗", "red"),
+    Status.RUNNING: ("*", "yellow"),
+    Status.INVALID: ("·", "dim"),
+}
 
 
 @dataclasses.dataclass
@@ -47,8 +52,17 @@ def snapshot_tree(node: py_trees.behaviour.Behaviour, depth: int = 0, max_depth:
 
 def take_snapshot(title: str, tick: int, root, runtime) -> Snapshot:
     current = runtime.current
-    return Snapshot(title, tick, snapshot_tree(root), current.get("step"), current.get("check"), current.get("T_row"),
-                    current.get("search"), list(runtime.log.recent), dict(runtime.stats))
+    return Snapshot(
+        title,
+        tick,
+        snapshot_tree(root),
+        current.get("step"),
+        current.get("check"),
+        current.get("T_row"),
+        current.get("search"),
+        list(runtime.log.recent),
+        dict(runtime.stats),
+    )
 
 
 def _tree(node: dict[str, Any], into: Tree | None = None) -> Tree:
@@ -85,14 +99,15 @@ def render(snap: Snapshot):
         for atom, p in c["atoms"].items():
             atoms.append(f"{atom} {p:.2f}  ", style="green" if (p >= 0.5) != atom.startswith("(not") else "red")
         info.add_row("", verdict, "atoms", atoms)
-    if snap.t_row:
+    if snap.t_row is not None:
         info.add_row("T row", " ".join(f"{x:.2f}" for x in snap.t_row), "", "(last column: failure)")
     if snap.search:
         info.add_row("search", snap.search, "", "")
     stats = " ".join(f"{k}={v}" for k, v in sorted(snap.stats.items()))
     events = Text("\n".join(format_event(e) for e in snap.events[-8:]))
-    return Group(Panel(_tree(snap.tree), title=snap.title), Panel(info, title="monitor"),
-                 Panel(events, title="events", subtitle=stats))
+    return Group(
+        Panel(_tree(snap.tree), title=snap.title), Panel(info, title="monitor"), Panel(events, title="events", subtitle=stats)
+    )
 
 
 class LiveView:

@@ -38,35 +38,55 @@ class RuntimeBehaviour(py_trees.behaviour.Behaviour):
 class Check(RuntimeBehaviour):
     """Look at a condition: H(a) before, K(a) after, or the plan's goal at the end."""
 
-    def __init__(self, name: str, owner: PlanNode, index: int, phase: str, literals: tuple[Literal, ...],
-                 internal: tuple[Literal, ...] = ()):
+    def __init__(
+        self,
+        name: str,
+        owner: PlanNode,
+        index: int,
+        phase: str,
+        literals: tuple[Literal, ...],
+        internal: tuple[Literal, ...] = (),
+    ):
         super().__init__(name)
         self.owner, self.index, self.phase = owner, index, phase
         self.literals, self.internal = literals, internal
         self.monitor = owner.monitor  # the monitor of the plan version this check belongs to
+        # computed once: a check runs every time its action is tried
+        self._atoms = [lit.atom for lit in literals]
+        self._negated = [not lit.positive for lit in literals]
+        self._texts = [str(lit) for lit in literals]
+        self._monitor_phase = "post" if phase == "goal" else phase
 
     def update(self) -> Status:
         rt = self.runtime
         rt.stats["checks"] += 1
-        probabilities = rt.world.sense([lit.atom for lit in self.literals]) if self.literals else []
-        loss = condition_loss(probabilities, [not lit.positive for lit in self.literals])
-        self.monitor.update(self.index, "post" if self.phase == "goal" else self.phase, loss)
-        support = [p if lit.positive else 1.0 - p for lit, p in zip(self.literals, probabilities)]
-        failing = [(lit, p) for lit, p, s in zip(self.literals, probabilities, support) if s < rt.budgets.threshold]
-        failing += [(lit, 0.0) for lit in self.internal if (lit.atom in rt.belief) != lit.positive]
-        search = self.monitor.search_needed(self.index, "post" if self.phase == "goal" else self.phase)
-        row = self.monitor.row(self.index)
+        probabilities = rt.world.sense(self._atoms) if self._atoms else []
+        loss = condition_loss(probabilities, self._negated)
+        row = self.monitor.update(self.index, self._monitor_phase, loss)
+        search = self.monitor.search_needed(self.index, self._monitor_phase)
+        threshold = rt.budgets.threshold
+        failing = [
+            (lit, p) for lit, neg, p in zip(self.literals, self._negated, probabilities) if (1.0 - p if neg else p) < threshold
+        ]
+        if self.internal:
+            failing += [(lit, 0.0) for lit in self.internal if (lit.atom in rt.belief) != lit.positive]
         ok = not failing and not search
         event = {
-            "plan": self.owner.plan_id, "step": self.owner.step_name(self.index), "phase": self.phase,
-            "atoms": {str(lit): round(p, 4) for lit, p in zip(self.literals, probabilities)},
-            "loss": round(loss, 4), "tau_next": round(float(row[self.monitor.next_index(self.index)]), 4),
-            "tau_fail": round(float(row[-1]), 4), "holds": ok,
+            "plan": self.owner.plan_id,
+            "step": self.owner.step_name(self.index),
+            "phase": self.phase,
+            "atoms": dict(zip(self._texts, probabilities)),
+            "loss": loss,
+            "tau_next": float(row[self.monitor.next_index(self.index)]),
+            "tau_fail": float(row[-1]),
+            "holds": ok,
         }
         rt.current["check"] = event
-        rt.current["T_row"] = [round(float(x), 3) for x in row]
+        rt.current["T_row"] = row
         if ok:
-            rt.believe((lit, lit.positive) for lit in self.literals)
+            rt.apply_literals(self.literals)  # what was seen to hold (or not) enters the belief
+            if self.phase != "pre":
+                self.owner.repairs = 0  # the action (or the plan) succeeded: the retry budget resets
             self.feedback_message = f"{len(self.literals)} hold, loss {loss:.2f}"
             rt.log.event("check", **event)
             return Status.SUCCESS
@@ -76,7 +96,7 @@ class Check(RuntimeBehaviour):
         if failing:
             lit, p = failing[0]
             shown = p if lit.positive else 1.0 - p
-            self.feedback_message = f"{lit} p={shown:.2f} < {rt.budgets.threshold}"
+            self.feedback_message = f"{lit} p={shown:.2f} < {threshold}"
         else:
             self.feedback_message = f"tau(fail)={row[-1]:.2f} > tau(next): loss {loss:.2f}"
         return Status.FAILURE
@@ -105,7 +125,7 @@ class Execute(RuntimeBehaviour):
         rt.collect_faults(self.owner.plan_id)
         rt.log.event("action_end", plan=self.owner.plan_id, step=self.step.name, status=status.value, reason=self.handle.reason)
         if status is GoalStatus.SUCCEEDED:
-            rt.apply_internal(self.step.internal_effects)  # bookkeeping is applied, sensed effects are checked
+            rt.apply_literals(self.step.internal_effects)  # bookkeeping is applied, sensed effects are checked
             self.feedback_message = "done"
             return Status.SUCCESS
         self.feedback_message = self.handle.reason or status.value
@@ -131,16 +151,22 @@ class Search(RuntimeBehaviour):
         rt = self.runtime
         rt.stats["searches"] += 1
         self.handle = rt.world.search(self.target, rt.budgets.search_steps)
-        rt.log.event("search_start", plan=self.owner.plan_id, target=self.target, budget=rt.budgets.search_steps,
-                     policy=getattr(self.handle, "policy", type(self.handle).__name__))
+        rt.log.event(
+            "search_start",
+            plan=self.owner.plan_id,
+            target=self.target,
+            budget=rt.budgets.search_steps,
+            policy=getattr(self.handle, "policy", type(self.handle).__name__),
+        )
 
     def update(self) -> Status:
         handle = self.handle
         status = handle.poll()
         self.feedback_message = handle.feedback
         self.runtime.current["search"] = handle.feedback
-        self.runtime.log.event("search_step", target=self.target, step=handle.steps, action=handle.last_action,
-                               p=round(handle.target_probability, 4))
+        self.runtime.log.event(
+            "search_step", target=self.target, step=handle.steps, action=handle.last_action, p=round(handle.target_probability, 4)
+        )
         if status is GoalStatus.RUNNING:
             return Status.RUNNING
         found = status is GoalStatus.SUCCEEDED

@@ -11,8 +11,13 @@ from vexm_bt.bt.plan_node import PlanNode
 from vexm_bt.planning.session import PlanningSession
 
 
-def compile_goals(session: PlanningSession, goals: Sequence[Sequence[Literal]], state: frozenset[Atom] | None = None,
-                  name: str = "task", planner: str | None = None) -> tuple[py_trees.composites.Sequence, frozenset[Atom]]:
+def compile_goals(
+    session: PlanningSession,
+    goals: Sequence[Sequence[Literal]],
+    state: frozenset[Atom] | None = None,
+    name: str = "task",
+    planner: str | None = None,
+) -> tuple[py_trees.composites.Sequence, frozenset[Atom]]:
     """Plan each goal from the state the previous plans lead to; returns the tree and that final state."""
     state = session.initial_state if state is None else state
     nodes = []

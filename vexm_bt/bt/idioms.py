@@ -1,9 +1,9 @@
 """Functions that return subtrees: the monitored action and the goal check (cf. py_trees.idioms).
 
-    Sequence "grasp(robot, robothand, cup, table)"
-    ├── Selector "H holds"   Check pre | Sequence[Search, Check pre again] | Replan
-    ├── Selector "do"        Execute   | Sequence[Search, Replan]
-    └── Selector "K holds"   Check post | Sequence[Search, Replan]
+Sequence "grasp(robot, robothand, cup, table)"
+├── Selector "H holds"   Check pre | Sequence[Search, Check pre again] | Replan
+├── Selector "do"        Execute   | Sequence[Search, Replan]
+└── Selector "K holds"   Check post | Sequence[Search, Replan]
 """
 
 from __future__ import annotations
@@ -25,22 +25,38 @@ Selector = py_trees.composites.Selector
 def monitored_action(owner: PlanNode, index: int, step: Step) -> py_trees.behaviour.Behaviour:
     """Pre-check (search and look again), execute, post-check (search, repair, retry)."""
     target = step.primal
-    pre = Selector("H holds", memory=True, children=[
-        Check(f"pre {_atoms(step.pre)}", owner, index, "pre", step.pre, step.internal_pre),
-        Sequence("look again", memory=True, children=[
-            Search(f"search {target}", owner, target),
+    pre = Selector(
+        "H holds",
+        memory=True,
+        children=[
             Check(f"pre {_atoms(step.pre)}", owner, index, "pre", step.pre, step.internal_pre),
-        ]),
-        Replan("pre repair", owner, index, step.pre, target),
-    ])
-    do = Selector("do", memory=True, children=[
-        Execute(f"execute {step.name}", owner, step),
-        search_then_repair(owner, index, step.pre + step.post, target, "execution"),
-    ])
-    post = Selector("K holds", memory=True, children=[
-        Check(f"post {_atoms(step.post)}", owner, index, "post", step.post),
-        search_then_repair(owner, index, step.post, target, "post"),
-    ])
+            Sequence(
+                "look again",
+                memory=True,
+                children=[
+                    Search(f"search {target}", owner, target),
+                    Check(f"pre {_atoms(step.pre)}", owner, index, "pre", step.pre, step.internal_pre),
+                ],
+            ),
+            Replan("pre repair", owner, index, step.pre, target),
+        ],
+    )
+    do = Selector(
+        "do",
+        memory=True,
+        children=[
+            Execute(f"execute {step.name}", owner, step),
+            search_then_repair(owner, index, step.pre + step.post, target, "execution"),
+        ],
+    )
+    post = Selector(
+        "K holds",
+        memory=True,
+        children=[
+            Check(f"post {_atoms(step.post)}", owner, index, "post", step.post),
+            search_then_repair(owner, index, step.post, target, "post"),
+        ],
+    )
     return Sequence(f"{step.kind.value} {step.name}", memory=True, children=[pre, do, post])
 
 
@@ -48,10 +64,14 @@ def goal_check(owner: PlanNode, index: int) -> py_trees.behaviour.Behaviour:
     """At the end of a plan: does its goal hold? If not, search, repair and retry."""
     goal = tuple(owner.goal)
     target = owner.plan.steps[-1].primal if owner.plan.steps else (goal[0].atom.args[-1] if goal and goal[0].atom.args else None)
-    return Selector("goal holds", memory=True, children=[
-        Check(f"goal {_atoms(goal)}", owner, index, "goal", goal),
-        search_then_repair(owner, index, goal, target, "goal"),
-    ])
+    return Selector(
+        "goal holds",
+        memory=True,
+        children=[
+            Check(f"goal {_atoms(goal)}", owner, index, "goal", goal),
+            search_then_repair(owner, index, goal, target, "goal"),
+        ],
+    )
 
 
 def search_then_repair(owner: PlanNode, index: int, literals, target: str | None, phase: str) -> py_trees.behaviour.Behaviour:
@@ -70,12 +90,13 @@ class StandaloneOwner:
     """The plan context of a check or search written directly in a tree (no plan around it)."""
 
     def __init__(self, name: str):
-        from vexm_bt.monitor import Monitor
         from vexm_bt.bt.plan_node import _ids
+        from vexm_bt.monitor import Monitor
 
         self.plan_id = next(_ids)
         self.monitor = Monitor(0)
         self.name = name
+        self.repairs = 0
 
     def step_name(self, index: int) -> str:
         return self.name

@@ -33,7 +33,6 @@ class PlanNode(py_trees.composites.Sequence):
         self.runtime: Runtime | None = None
         self.repairs = 0
         self.pending: ParsedPlan | None = None
-        self.executed: list[str] = []
         self.add_children(self._install(plan))
 
     # ------------------------------------------------------------ building
@@ -63,8 +62,15 @@ class PlanNode(py_trees.composites.Sequence):
         rt.stats["replans"] += 1
         self.repairs += 1
         self.pending = plan
-        rt.log.event("replan", plan=self.plan_id, goal=[str(g) for g in self.goal], reason=reason,
-                     steps=[s.name for s in plan.steps], planner=plan.planner, plan_s=round(plan.plan_s, 4))
+        rt.log.event(
+            "replan",
+            plan=self.plan_id,
+            goal=[str(g) for g in self.goal],
+            reason=reason,
+            steps=[s.name for s in plan.steps],
+            planner=plan.planner,
+            plan_s=round(plan.plan_s, 4),
+        )
 
     def _splice(self, keep: int) -> None:
         """Replace the children from ``keep`` on with the pending plan's subtrees."""
@@ -80,6 +86,8 @@ class PlanNode(py_trees.composites.Sequence):
     def _still_valid(self) -> bool:
         """Does the compiled plan still run from what the robot now believes?"""
         state = frozenset(self.runtime.belief)
+        if state == self.plan.states[0]:
+            return True  # planned from exactly this belief
         for step in self.plan.steps:
             if not all(holds(state, p) for p in step.pre + step.internal_pre):
                 return False
@@ -94,18 +102,20 @@ class PlanNode(py_trees.composites.Sequence):
             if not self._still_valid():
                 self.request_replan(reason="the belief changed since compile time")
                 self._splice(0)
-        for node in super().tick():
-            if node is not self and node.parent is self and node.status is Status.SUCCESS:
-                self.repairs = 0
-                self.executed.append(node.name)
-            if node is self and self.status is Status.FAILURE and self.pending is not None:
-                keep = self.children.index(self.current_child) if self.current_child in self.children else len(self.children)
-                self._splice(keep)
-                self.status = Status.RUNNING
-                self.feedback_message = f"retry: spliced {len(self.plan.steps)} steps"
-            if node is self and self.status is Status.SUCCESS and self.runtime is not None:
-                self.runtime.note_plan_success(self.plan_id)
-            yield node
+        yield from super().tick()
+
+    def stop(self, new_status: Status = Status.INVALID) -> None:
+        """A failure with a repaired plan waiting is not the end: splice it in and keep running."""
+        if new_status is Status.FAILURE and self.pending is not None:
+            keep = self.children.index(self.current_child) if self.current_child in self.children else len(self.children)
+            super().stop(new_status)
+            self._splice(keep)
+            self.status = Status.RUNNING  # the parent reads this right after: the retry goes on
+            self.feedback_message = f"retry: spliced {len(self.plan.steps)} steps"
+            return
+        super().stop(new_status)
+        if new_status is Status.SUCCESS and self.runtime is not None:
+            self.runtime.note_plan_success(self.plan_id)
 
 
 def _setup_tree(root: py_trees.behaviour.Behaviour, runtime) -> None:

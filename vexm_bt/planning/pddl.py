@@ -44,8 +44,12 @@ def _syntax_error(exc: Exception, domain: Path, problem: Path, domain_text: str)
     if line is not None and line > domain_text.count("\n") + 1:
         source = problem
     message = re.sub(r"Error from line:.*$", "", text).strip() or type(exc).__name__
-    return VexmError(f"PDDL error: {message[:200]}", source=str(source), line=line,
-                     fix="correct the PDDL at that place (check parentheses, types and names)")
+    return VexmError(
+        f"PDDL error: {message[:200]}",
+        source=str(source),
+        line=line,
+        fix="correct the PDDL at that place (check parentheses, types and names)",
+    )
 
 
 def check_supported(problem: upm.Problem, source: Path) -> None:
@@ -67,8 +71,11 @@ def check_supported(problem: upm.Problem, source: Path) -> None:
     features = set(problem.kind.features)
     for feature, words in unsupported.items():
         if feature in features:
-            raise PlanningError(f"unsupported PDDL feature: {words}", source=str(source),
-                                fix="use STRIPS with typing, negative preconditions, equality or action costs")
+            raise PlanningError(
+                f"unsupported PDDL feature: {words}",
+                source=str(source),
+                fix="use STRIPS with typing, negative preconditions, equality or action costs",
+            )
 
 
 def node_to_literals(node, binding: dict[str, str]) -> list[Literal]:

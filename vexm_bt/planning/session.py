@@ -18,7 +18,7 @@ from vexm_bt.errors import VexmError
 from vexm_bt.language import Language, load_language
 from vexm_bt.monitor import initial_transition
 from vexm_bt.planning import pddl
-from vexm_bt.planning.planner import DEFAULT_TIMEOUT_S, solve
+from vexm_bt.planning.planner import DEFAULT_TIMEOUT_S, solve_with_fallback
 from vexm_bt.planning.steps import ActionKind, ParsedPlan, Step
 
 
@@ -39,15 +39,17 @@ def holds(state: frozenset[Atom], literal: Literal) -> bool:
 class PlanningSession:
     """Plans goals of one PDDL domain and problem from whatever the robot believes."""
 
-    def __init__(self, domain: str | Path, problem: str | Path, planner: str = "fast-downward",
-                 timeout: float = DEFAULT_TIMEOUT_S):
+    def __init__(
+        self, domain: str | Path, problem: str | Path, planner: str = "fast-downward", timeout: float = DEFAULT_TIMEOUT_S
+    ):
         self.domain_path, self.problem_path = Path(domain), Path(problem)
         self.problem: upm.Problem = pddl.read_problem(domain, problem)
         self.planner, self.timeout = planner, timeout
         self.actions = {a.name: a for a in self.problem.actions}
         self.fluents = {f.name: f for f in self.problem.fluents if f.type.is_bool_type()}
         self.language: Language = load_language(
-            self.domain_path, set(self.fluents), {a.name: [f"?{p.name}" for p in a.parameters] for a in self.actions.values()})
+            self.domain_path, set(self.fluents), {a.name: [f"?{p.name}" for p in a.parameters] for a in self.actions.values()}
+        )
         self.objects = {o.name: o for o in self.problem.all_objects}
         self.initial_state = pddl.initial_atoms(self.problem)
         self.goal = pddl.goal_literals(self.problem)
@@ -76,18 +78,34 @@ class PlanningSession:
         atom = literal.atom
         fluent = self.fluents.get(atom.predicate)
         if fluent is None:
-            raise VexmError(f"unknown predicate {atom.predicate!r} in {literal}", source=source, line=line,
-                            fix=f"use one of {', '.join(sorted(self.fluents))}")
+            raise VexmError(
+                f"unknown predicate {atom.predicate!r} in {literal}",
+                source=source,
+                line=line,
+                fix=f"use one of {', '.join(sorted(self.fluents))}",
+            )
         if len(atom.args) != fluent.arity:
-            raise VexmError(f"{atom.predicate} takes {fluent.arity} arguments, {literal} has {len(atom.args)}",
-                            source=source, line=line, fix="give one object per parameter")
+            raise VexmError(
+                f"{atom.predicate} takes {fluent.arity} arguments, {literal} has {len(atom.args)}",
+                source=source,
+                line=line,
+                fix="give one object per parameter",
+            )
         for arg, param in zip(atom.args, fluent.signature):
             if arg not in self.objects:
-                raise VexmError(f"unknown object {arg!r} in {literal}", source=source, line=line,
-                                fix=f"use one of {', '.join(sorted(self.objects))}")
+                raise VexmError(
+                    f"unknown object {arg!r} in {literal}",
+                    source=source,
+                    line=line,
+                    fix=f"use one of {', '.join(sorted(self.objects))}",
+                )
             if param.type not in self.type_ancestors(self.objects[arg].type):
-                raise VexmError(f"{arg!r} is a {self.objects[arg].type}, {atom.predicate} wants a {param.type} there",
-                                source=source, line=line, fix=f"use one of {', '.join(self.objects_of(param.type))}")
+                raise VexmError(
+                    f"{arg!r} is a {self.objects[arg].type}, {atom.predicate} wants a {param.type} there",
+                    source=source,
+                    line=line,
+                    fix=f"use one of {', '.join(self.objects_of(param.type))}",
+                )
 
     # ------------------------------------------------------------ steps
 
@@ -103,8 +121,9 @@ class PlanningSession:
             raise VexmError(f"unknown action {action!r}", fix=f"use one of {', '.join(sorted(self.actions))}")
         up_action = self.actions[action]
         if len(args) != len(up_action.parameters):
-            raise VexmError(f"{action} takes {len(up_action.parameters)} arguments, got {len(args)}",
-                            fix="give one object per parameter")
+            raise VexmError(
+                f"{action} takes {len(up_action.parameters)} arguments, got {len(args)}", fix="give one object per parameter"
+            )
         for arg in args:
             if arg not in self.objects:
                 raise VexmError(f"unknown object {arg!r} in {action}{args}", fix=f"use one of {', '.join(sorted(self.objects))}")
@@ -132,13 +151,13 @@ class PlanningSession:
         """The language's flip outcome for this step, bound to its arguments."""
         info = self.language.action(step.action)
         binding = {f"?{p.name}": a for p, a in zip(self.actions[step.action].parameters, step.args)}
-        return tuple(Literal(Atom(lit.atom.predicate, tuple(binding.get(a, a) for a in lit.atom.args)), lit.positive)
-                     for lit in info.fault)
+        return tuple(
+            Literal(Atom(lit.atom.predicate, tuple(binding.get(a, a) for a in lit.atom.args)), lit.positive) for lit in info.fault
+        )
 
     # ------------------------------------------------------------ planning
 
-    def plan(self, goal: Sequence[Literal], state: frozenset[Atom] | None = None,
-             planner: str | None = None) -> list[ParsedPlan]:
+    def plan(self, goal: Sequence[Literal], state: frozenset[Atom] | None = None, planner: str | None = None) -> list[ParsedPlan]:
         """Plan ``goal`` from ``state``; in a language with supply actions, one plan per supply action.
 
         A plan with several supply actions is split after each of them (trailing egocentric
@@ -156,13 +175,13 @@ class PlanningSession:
         if self.cache_plans and key in self._plan_cache:
             return self._plan_cache[key]
         problem = self._problem_for(goal, state)
-        actions, elapsed = solve(problem, planner or self.planner, self.timeout)
+        actions, elapsed, used = solve_with_fallback(problem, planner or self.planner, self.timeout)
         steps = [self.step(name, args) for name, args in actions]
         parts = self._split(steps) if self.language.declared else [steps]
         plans: list[ParsedPlan] = []
         for i, part in enumerate(parts):
             part_goal = goal if i == len(parts) - 1 else tuple(part[-1].post) if part else goal
-            plans.append(self._parsed(part_goal, part, state, planner or self.planner, elapsed if i == 0 else 0.0))
+            plans.append(self._parsed(part_goal, part, state, used, elapsed if i == 0 else 0.0))
             state = plans[-1].states[-1]
         if self.cache_plans:
             self._plan_cache[key] = plans
@@ -178,8 +197,14 @@ class PlanningSession:
         states = [state]
         for step in steps:
             states.append(apply_effects(states[-1], step.effects))
-        return ParsedPlan(goal=tuple(goal), steps=steps, states=states, transition=initial_transition(len(steps)),
-                          planner=planner, plan_s=elapsed)
+        return ParsedPlan(
+            goal=tuple(goal),
+            steps=steps,
+            states=states,
+            transition=initial_transition(len(steps)),
+            planner=planner,
+            plan_s=elapsed,
+        )
 
     @staticmethod
     def _split(steps: list[Step]) -> list[list[Step]]:

@@ -62,8 +62,15 @@ class SymbolicWorld(World):
 
     name = "symbolic"
 
-    def __init__(self, session: PlanningSession, faults: str | dict[str, float] | None = None, seed: int = 0,
-                 supply_polls: int = 3, egocentric_polls: int = 1, search_steps: int = 2):
+    def __init__(
+        self,
+        session: PlanningSession,
+        faults: str | dict[str, float] | None = None,
+        seed: int = 0,
+        supply_polls: int = 3,
+        egocentric_polls: int = 1,
+        search_steps: int = 2,
+    ):
         super().__init__()
         self.session = session
         self.atoms: set[Atom] = set(session.initial_state)
@@ -119,7 +126,7 @@ class SymbolicWorld(World):
                 continue
             for other in self.session.objects_of(self.session.object_type(arg)):
                 if other != arg and other not in atom.args:
-                    alt = Atom(atom.predicate, atom.args[:i] + (other,) + atom.args[i + 1:])
+                    alt = Atom(atom.predicate, atom.args[:i] + (other,) + atom.args[i + 1 :])
                     if alt not in state:
                         out.append(alt)
         return out
