@@ -193,7 +193,7 @@ def main() -> None:
     if args.json:
         print(json.dumps({"plan": plan, "compile": compiled, "ticks": ticks}))
         return
-    print("plan time per lab goal (median of %d; plan = planner call, total = plan + parse + compile)" % args.repeats)
+    print(f"plan time per lab goal (median of {args.repeats}; plan = planner call, total = plan + parse + compile)")
     print(f"{'task':8s} {'planner':14s} {'goal':30s} {'steps':>5s} {'plan s':>8s} {'total s':>8s} {'<=0.3 s':>8s}")
     for r in plan:
         ok = "yes" if r["plan_compile_s"] <= 0.3 else "NO"

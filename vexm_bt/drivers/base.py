@@ -82,8 +82,10 @@ class Base(Device):
 
     def clip_velocity(self, linear: float, angular: float) -> tuple[float, float]:
         lim = self.limits
-        return (float(np.clip(linear, -lim.max_linear, lim.max_linear)),
-                float(np.clip(angular, -lim.max_angular, lim.max_angular)))
+        return (
+            float(np.clip(linear, -lim.max_linear, lim.max_linear)),
+            float(np.clip(angular, -lim.max_angular, lim.max_angular)),
+        )
 
 
 # ---------------------------------------------------------------- arm
@@ -93,8 +95,22 @@ class Base(Device):
 class ArmLimits:
     """Safety limits of a 6-DoF arm (Kinova Jaco 2 defaults)."""
 
-    joint_lower: tuple[float, ...] = (-10 * math.pi, math.radians(47), math.radians(19), -10 * math.pi, -10 * math.pi, -10 * math.pi)
-    joint_upper: tuple[float, ...] = (10 * math.pi, math.radians(313), math.radians(341), 10 * math.pi, 10 * math.pi, 10 * math.pi)
+    joint_lower: tuple[float, ...] = (
+        -10 * math.pi,
+        math.radians(47),
+        math.radians(19),
+        -10 * math.pi,
+        -10 * math.pi,
+        -10 * math.pi,
+    )
+    joint_upper: tuple[float, ...] = (
+        10 * math.pi,
+        math.radians(313),
+        math.radians(341),
+        10 * math.pi,
+        10 * math.pi,
+        10 * math.pi,
+    )
     max_joint_speed: float = math.radians(36)  # rad/s
     reach: float = 0.9  # m, from the shoulder
     workspace_min_z: float = -0.1  # m, relative to the arm base: never drive into the base plate
@@ -185,7 +201,9 @@ class PanTilt(Device):
         if not lim.pan_min <= pan <= lim.pan_max:
             return f"pan {math.degrees(pan):.1f} deg outside [{math.degrees(lim.pan_min):.1f}, {math.degrees(lim.pan_max):.1f}]"
         if not lim.tilt_min <= tilt <= lim.tilt_max:
-            return f"tilt {math.degrees(tilt):.1f} deg outside [{math.degrees(lim.tilt_min):.1f}, {math.degrees(lim.tilt_max):.1f}]"
+            return (
+                f"tilt {math.degrees(tilt):.1f} deg outside [{math.degrees(lim.tilt_min):.1f}, {math.degrees(lim.tilt_max):.1f}]"
+            )
         return None
 
 
