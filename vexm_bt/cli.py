@@ -59,6 +59,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
     p.add_argument("--quiet", action="store_true", help="no live view or event lines")
 
+    p = sub.add_parser("sim", help="the simulated lab: datasets and camera views")
+    sim = p.add_subparsers(dest="sim_command", required=True, parser_class=_Parser)
+    q = sim.add_parser("dataset", help="write RGB, depth and annotations of random scenes")
+    q.add_argument("--n", type=int, required=True, help="number of images")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", required=True)
+    q.add_argument("--width", type=int, default=320, choices=[320, 640])
+    q = sim.add_parser("view", help="write what the camera sees from a few poses as PNG")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", required=True)
+
     return parser
 
 
@@ -240,7 +251,26 @@ def _summary(result, runtime, loaded, args, folder) -> dict:
     }
 
 
-_COMMANDS = {"plan": cmd_plan, "goals": cmd_goals, "tree": cmd_tree, "run": cmd_run}
+def cmd_sim(args) -> int:
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise VexmError("--out exists and is not a folder", source=str(out), fix="give a folder path")
+    if args.sim_command == "dataset":
+        if args.n < 1:
+            raise VexmError(f"--n must be at least 1, got {args.n}", fix="e.g. --n 100")
+        from vexm_bt.sim.dataset import write_dataset
+
+        write_dataset(args.n, args.seed, out, width=args.width, height=args.width * 3 // 4, progress=sys.stderr.isatty())
+        print(f"wrote {args.n} images to {out}")
+    else:
+        from vexm_bt.sim.view import write_views
+
+        written = write_views(args.seed, out)
+        print(f"wrote {len(written) if written else 'the'} views to {out}")
+    return EXIT_OK
+
+
+_COMMANDS = {"plan": cmd_plan, "goals": cmd_goals, "tree": cmd_tree, "run": cmd_run, "sim": cmd_sim}
 
 
 if __name__ == "__main__":
