@@ -1,0 +1,80 @@
+"""The scripted scan search: one egocentric step per poll until the target is in view, or the budget is spent."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("pybullet")
+
+from vexm_bt.atoms import Atom, parse_literal  # noqa: E402
+from vexm_bt.drivers.goals import GoalStatus  # noqa: E402
+from vexm_bt.planning.steps import ActionKind, Step  # noqa: E402
+from vexm_bt.worlds.sim import SimWorld  # noqa: E402
+
+PROBLEMS = Path(__file__).resolve().parents[1] / "domains" / "pddl" / "lab" / "problems"
+R, H = "robot", "robothand"
+
+
+def init_of(problem: str) -> list[Atom]:
+    text = (PROBLEMS / f"{problem}.pddl").read_text()
+    block = text[text.index("(:init") + len("(:init"): text.index("(:goal")]
+    return [parse_literal(m).atom for m in re.findall(r"\([a-z-]+(?: [a-z-]+)+\)", block)]
+
+
+def run(world: SimWorld, action: str, *args: str) -> None:
+    handle = world.start(Step(action, args, ActionKind.EGOCENTRIC, None, (), ()))
+    while handle.poll() is GoalStatus.RUNNING:
+        pass
+    assert handle.status is GoalStatus.SUCCEEDED, handle.reason
+
+
+@pytest.mark.parametrize("seed", [0, 5])
+def test_scan_finds_an_object_that_fell_to_the_floor_and_it_can_be_picked_up(seed):
+    world = SimWorld(seed, init_of("bring-hammer-table"), faults="grasp_slip:1")
+    try:
+        for s in [("approach", R, "door", "table"), ("turn", R, "table"), ("look-down", R, "hammer", "table"),
+                  ("grasp", R, H, "hammer", "table")]:
+            run(world, *s)
+        assert world.sense([Atom("on", ("hammer", "floor")), Atom("found", (R, "hammer"))]) == [1.0, 0.0]
+        search = world.search("hammer", 30)
+        statuses = []
+        while (status := search.poll()) is GoalStatus.RUNNING:
+            statuses.append(status)
+            assert search.feedback.startswith("searching hammer: step")
+        assert status is GoalStatus.SUCCEEDED, search.reason
+        assert 1 <= search.steps <= 30 and len(statuses) == search.steps - 1  # one step per poll
+        assert search.perceived[Atom("on", ("hammer", "floor"))] == 1.0
+        assert search.perceived[Atom("found", (R, "hammer"))] == 1.0 and search.target_probability == 1.0
+        assert world.sense([Atom("found", (R, "hammer")), Atom("closeto", (R, "floor"))]) == [1.0, 1.0]
+        world.injector.probabilities = {}  # the retry goes right
+        run(world, "grasp", R, H, "hammer", "floor")
+        assert world.sense([Atom("holding", (R, "hammer"))]) == [1.0]
+    finally:
+        world.close()
+
+
+def test_scan_gives_up_after_its_budget():
+    world = SimWorld(1, init_of("putaway-spanner-table") + [Atom("inside", ("screwdriver", "toolbox"))])
+    try:
+        search = world.search("screwdriver", 6)  # in the shut toolbox: no view finds it
+        polls = 0
+        while search.poll() is GoalStatus.RUNNING:
+            polls += 1
+        assert search.status is GoalStatus.FAILED and "6 search steps" in search.reason
+        assert search.steps == 6 and search.perceived == {}
+    finally:
+        world.close()
+
+
+def test_scan_that_starts_in_view_succeeds_at_once():
+    world = SimWorld(2, init_of("bring-cup-table"))
+    try:
+        assert world.sense([Atom("found", (R, "table"))]) == [1.0]
+        search = world.search("table", 10)
+        assert search.poll() is GoalStatus.SUCCEEDED and search.steps == 0
+        assert Atom("found", (R, "table")) in search.perceived
+    finally:
+        world.close()

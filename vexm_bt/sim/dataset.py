@@ -1,0 +1,191 @@
+"""Labelled RGB-D images of random lab scenes: PNGs, a COCO-style JSON and per-image relations (see FORMAT.md)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from vexm_bt.sim import props
+from vexm_bt.sim import robot as rb
+from vexm_bt.sim.drivers import SimArm
+from vexm_bt.sim.geometry import wrap
+from vexm_bt.sim.render import CameraModel, sensor_depth
+from vexm_bt.sim.scene import Scene, build_scene
+from vexm_bt.sim.truth import Truth
+
+VIEWS_PER_SCENE = 4  # images taken in one scene before a new one is built
+ITEM_CLASSES = tuple(props.ITEMS)
+LANDMARK_CLASSES = ("table", "shelf", "chair", "toolbox", "door", "tvmonitor", "floor")
+CATEGORIES: list[dict] = (
+    [{"id": i + 1, "name": n, "supercategory": "item"} for i, n in enumerate(ITEM_CLASSES)]
+    + [{"id": len(ITEM_CLASSES) + i + 1, "name": n, "supercategory": "landmark"} for i, n in enumerate(LANDMARK_CLASSES)]
+)
+for _name, _super in (("person", "agent"), ("robothand_empty", "hand"), ("robothand_holding", "hand"),
+                      ("hand_empty", "hand"), ("hand_holding", "hand"), ("distractor", "other")):
+    CATEGORIES.append({"id": len(CATEGORIES) + 1, "name": _name, "supercategory": _super})
+CATEGORY_ID = {c["name"]: c["id"] for c in CATEGORIES}
+
+
+def rle(mask: np.ndarray) -> dict:
+    """COCO's uncompressed run-length encoding: column-major runs, starting with a run of zeros."""
+    flat = np.asarray(mask, dtype=np.uint8).flatten(order="F")
+    edges = np.flatnonzero(np.diff(flat)) + 1
+    runs = np.diff(np.concatenate([[0], edges, [flat.size]]))
+    if flat.size and flat[0]:
+        runs = np.concatenate([[0], runs])
+    return {"size": [int(mask.shape[0]), int(mask.shape[1])], "counts": [int(r) for r in runs]}
+
+
+def _category(scene: Scene, truth: Truth, name: str) -> tuple[str, str | None] | None:
+    """(category, hand state) of a named thing, or None for what is not annotated (walls, the robot's body)."""
+    states = truth.hand_states()
+    if name == "robothand":
+        return f"robothand_{states['robothand']}", states["robothand"]
+    if name == "hand":
+        return f"hand_{states['hand']}", states["hand"]
+    if name == "lefthand":
+        return "hand_empty", "empty"
+    if name in scene.items:
+        return (name if name in ITEM_CLASSES else "distractor"), None
+    if name in LANDMARK_CLASSES or name == "person":
+        return name, None
+    return None
+
+
+# ------------------------------------------------------------------ random states and viewpoints
+
+
+def _shuffle_state(scene: Scene, rng: np.random.Generator) -> None:
+    """Vary what a scene shows: things in hands, on the floor, lids and the door open."""
+    items = [n for n in scene.items if n in ITEM_CLASSES]
+    rng.shuffle(items)
+    if rng.random() < 0.35 and items:
+        scene.put_in_hand(items.pop(), "robot")  # the viewpoint raises the arm into view
+    if rng.random() < 0.35 and items:
+        scene.put_in_hand(items.pop(), "person")
+    if rng.random() < 0.3 and items:
+        body = scene.robot
+        a = rng.uniform(-math.pi, math.pi)
+        x, y = body.x + 1.2 * math.cos(a), body.y + 1.2 * math.sin(a)
+        if scene.layout.room_rect.grown(-0.3).contains(x, y) and not any(
+                p.rect.contains(x, y, 0.1) for n, p in scene.layout.props.items() if n != "floor"):
+            scene.drop(items.pop(), x, y, rng=rng)
+            scene.settle(480)
+    scene.set_opening("toolbox", float(rng.random() < 0.5))
+    scene.set_opening("door", float(rng.random() < 0.3))
+
+
+def _viewpoint(scene: Scene, arm: SimArm, rng: np.random.Generator) -> None:
+    """Stand somewhere a robot would (by a landmark, or at random) and look at something."""
+    props_ = [n for n in scene.layout.props if n != "floor"]
+    target = props_[int(rng.integers(len(props_)))]
+    prop = scene.layout.props[target]
+    x, y, yaw = prop.approach_pose()
+    if rng.random() < 0.5:  # back off: more of the room in view
+        back = rng.uniform(0.2, 1.5)
+        x, y = x - back * math.cos(yaw), y - back * math.sin(yaw)
+    x, y = x + rng.uniform(-0.2, 0.2), y + rng.uniform(-0.2, 0.2)
+    room = scene.layout.room_rect.grown(-0.3)
+    x, y = float(np.clip(x, -room.hx, room.hx)), float(np.clip(y, -room.hy, room.hy))
+    body = scene.robot
+    body.set_pose(x, y, wrap(yaw + rng.uniform(-0.4, 0.4)))
+    look = prop.look_point() + rng.uniform(-0.25, 0.25, 3)
+    pan, tilt = body.head_angles_to(look)
+    body.set_head(float(np.clip(pan, -2.7, 2.7)), float(np.clip(tilt, -0.8, 0.5)))
+    if scene.held_by("robot") or rng.random() < 0.3:  # the hand in view, now and then
+        ahead = body.to_world((0.55, rng.uniform(-0.15, 0.15), rng.uniform(0.7, 1.0)))
+        joints, _ = arm.solve(body.to_base(ahead), (math.pi / 2, 2 * math.pi / 3, math.pi))
+        if joints is not None:
+            body.set_arm(joints)
+    elif not body.arm_stowed():
+        body.set_arm(rb.STOW)
+    scene.sync()
+
+
+# ------------------------------------------------------------------ writing
+
+
+def _atoms_json(truth: Truth, visible: set[str]) -> list[dict]:
+    out = []
+    for atom in sorted(truth.atoms(), key=str):
+        args = [a for a in atom.args if a != "robot"]
+        out.append({"atom": str(atom), "predicate": atom.predicate, "args": list(atom.args),
+                    "visible": all(a in visible for a in args)})
+    return out
+
+
+def write_dataset(n: int, seed: int, out: Path, width: int = 320, height: int = 240, progress: bool = True) -> Path:
+    """Write ``n`` labelled images of random scenes under ``out``; returns the annotation file's path.
+
+    Layout: ``rgb/NNNNNN.png``, ``depth/NNNNNN.png`` (uint16 millimetres, 0 = no reading) and
+    ``annotations.json`` (COCO: images, annotations with box, RLE mask and category, the
+    categories; plus per-image relations). ``vexm_bt/sim/FORMAT.md`` documents it all.
+    """
+    import cv2
+    from rich.progress import track
+
+    out = Path(out)
+    (out / "rgb").mkdir(parents=True, exist_ok=True)
+    (out / "depth").mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    camera = CameraModel(width=width, height=height)
+    images, annotations, relations = [], [], []
+    scene: Scene | None = None
+    truth: Truth | None = None
+    arm: SimArm | None = None
+    try:
+        for i in track(range(n), description="rendering lab images", disable=not progress):
+            if i % VIEWS_PER_SCENE == 0:
+                if scene is not None:
+                    scene.close()
+                scene = build_scene(int(rng.integers(2**31)))
+                truth = Truth(scene, camera, viewpoint="camera")
+                arm = SimArm(scene)
+                _shuffle_state(scene, rng)
+            _viewpoint(scene, arm, rng)
+            frame = truth.frame()
+            depth = sensor_depth(frame.depth, camera, rng)
+            name = f"{i:06d}.png"
+            cv2.imwrite(str(out / "rgb" / name), frame.rgb[:, :, ::-1])
+            cv2.imwrite(str(out / "depth" / name), np.round(depth * 1000.0).astype(np.uint16))
+            k = camera.intrinsics
+            eye, fwd, up = scene.robot.camera_pose()
+            images.append({"id": i, "file_name": f"rgb/{name}", "depth_file": f"depth/{name}", "width": width, "height": height,
+                           "scene_seed": scene.layout.seed, "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy},
+                           "camera": {"eye": eye.tolist(), "forward": fwd.tolist(), "up": up.tolist()}, "depth_scale": 0.001})
+            visible = truth.visible()
+            for obj in sorted(visible):
+                cat = _category(scene, truth, obj)
+                if cat is None:
+                    continue
+                mask = truth.mask(obj)
+                ys, xs = np.nonzero(mask)
+                x0, y0, x1, y1 = int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max())
+                annotations.append({"id": len(annotations) + 1, "image_id": i, "category_id": CATEGORY_ID[cat[0]], "name": obj,
+                                    "bbox": [x0, y0, x1 - x0 + 1, y1 - y0 + 1], "area": int(mask.sum()), "iscrowd": 0,
+                                    "segmentation": rle(mask), **({"hand_state": cat[1]} if cat[1] else {})})
+            relations.append({"image_id": i, "atoms": _atoms_json(truth, visible)})
+    finally:
+        if scene is not None:
+            scene.close()
+    doc = {"info": {"description": "vexm_bt simulated lab", "seed": seed, "images": n, "format": "vexm_bt/sim/FORMAT.md"},
+           "images": images, "annotations": annotations, "categories": CATEGORIES, "relations": relations}
+    path = out / "annotations.json"
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    return path
+
+
+def decode_rle(seg: dict) -> np.ndarray:
+    """The mask back from :func:`rle` (for checking and for readers of the data)."""
+    h, w = seg["size"]
+    flat = np.zeros(h * w, dtype=bool)
+    pos, value = 0, False
+    for run in seg["counts"]:
+        flat[pos:pos + run] = value
+        pos += run
+        value = not value
+    return flat.reshape((w, h)).T
+

@@ -1,0 +1,339 @@
+"""What the lab's actions work with: the scene, its truth, the robot's devices, memory, and phase sequencing.
+
+An action is a list of *phases*, each a function called when it is reached (so targets are
+computed from the scene as it is then). A phase returns a goal handle to poll, None when
+it finished at once, or a string: the reason the action fails. :class:`ActionGoal` runs
+them, one driver poll per tick.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Iterable
+
+import numpy as np
+
+from vexm_bt.atoms import Atom
+from vexm_bt.drivers.goals import GoalHandle, GoalStatus
+from vexm_bt.sim import robot as rb
+from vexm_bt.sim.drivers import TOP_PITCHES, SimRig
+from vexm_bt.sim.faults import fault_record
+from vexm_bt.sim.geometry import Rect, quat_yaw, rect_overlap, wrap
+from vexm_bt.sim.layout import Prop
+from vexm_bt.sim.nav import plan_path
+from vexm_bt.sim.scene import Scene
+from vexm_bt.sim.shapes import parts_extent
+from vexm_bt.sim.truth import Truth
+from vexm_bt.worlds.base import FaultRecord
+
+Phase = Callable[[], "GoalHandle | str | None"]
+SIDEWAYS = (math.radians(70), math.radians(150))
+STEP_CLOSER = 1.0  # m: how far a grasp may move the base to reach (further is the approach action's job)  # bearings off the heading where a slipped object lands
+
+
+class ActionGoal(GoalHandle):
+    """A lab action in flight: its phases run in order; each poll advances one driver goal by one slice."""
+
+    def __init__(self, name: str, phases: list[Phase]):
+        super().__init__(name)
+        self.phases = phases
+        self.index = 0
+        self.current: GoalHandle | None = None
+
+    @property
+    def feedback(self) -> str:
+        what = self.current.name if self.current else "starting"
+        return f"{self.name}: phase {min(self.index, len(self.phases))}/{len(self.phases)} ({what})"
+
+    def _poll(self) -> None:
+        while self.current is None:
+            if self.index >= len(self.phases):
+                self.succeed()
+                return
+            out = self.phases[self.index]()
+            self.index += 1
+            if isinstance(out, str):
+                self.fail(out)
+                return
+            self.current = out
+        status = self.current.poll()
+        if status is GoalStatus.SUCCEEDED:
+            self.current = None
+            if self.index >= len(self.phases):
+                self.succeed()
+        elif status.done:
+            self.fail(f"{self.current.name}: {self.current.reason}")
+
+    def _cancel(self) -> None:
+        if self.current is not None:
+            self.current.cancel()
+
+
+class Timed(GoalHandle):
+    """A change of the world itself (a lid swinging, the person walking), a slice per poll."""
+
+    def __init__(self, name: str, lab: Lab, step: Callable[[float], bool], max_polls: int = 60):
+        super().__init__(name)
+        self.lab, self.step, self.polls, self.max_polls = lab, step, 0, max_polls
+
+    def _poll(self) -> None:
+        dt = self.lab.rig.base.poll_dt
+        done = self.step(dt)
+        self.lab.scene.sync()
+        self.lab.scene.advance(dt)
+        self.polls += 1
+        if done or self.polls >= self.max_polls:
+            self.succeed()
+
+
+@dataclasses.dataclass
+class Lab:
+    """The scene, its ground truth, the robot's devices and what the robot remembers."""
+
+    scene: Scene
+    truth: Truth
+    rig: SimRig
+    rng: np.random.Generator  # where dropped things go
+    report: Callable[[FaultRecord], None]  # where fault records go (the world's list)
+    person_seen: tuple[float, float, float] = (0.0, 0.0, 0.0)  # where the robot last saw the person: x, y, prop yaw
+
+    def __post_init__(self) -> None:
+        p = self.scene.person
+        self.person_seen = (p.x, p.y, p.yaw)
+
+    # -------------------------------------------------------------- phases
+    @staticmethod
+    def do(fn: Callable[[], object]) -> Phase:
+        """A phase that does something at once (``fn`` may return a failure reason)."""
+        def phase():
+            out = fn()
+            return out if isinstance(out, str) else None
+        return phase
+
+    def settle(self) -> Phase:
+        return lambda: Timed("settling", self, lambda dt: not self.scene.unsettled, max_polls=12)
+
+    def look_at(self, point_fn: Callable[[], np.ndarray | None]) -> Phase:
+        def phase():
+            point = point_fn()
+            return None if point is None else self.rig.head.point_at(point)
+        return phase
+
+    def reach(self, point_fn: Callable[[], np.ndarray], pitches=TOP_PITCHES, clamp: bool = False, name: str = "reach") -> Phase:
+        return lambda: self.rig.arm.move_world(point_fn(), pitches, clamp=clamp, name=name)
+
+    def stow(self) -> Phase:
+        return lambda: None if self.scene.robot.arm_stowed(1e-4) else self.rig.arm.stow()
+
+    def hand(self, closed: bool) -> Phase:
+        return lambda: self.rig.arm.set_hand(closed)
+
+    def drive(self, pose_fn: Callable[[], tuple[float, float, float] | None], name: str = "drive") -> Phase:
+        def phase():
+            pose = pose_fn()
+            if pose is None:
+                return None
+            x, y, yaw = pose
+            return self.rig.base.go_to(self.path_to((x, y)), yaw, name)
+        return phase
+
+    # -------------------------------------------------------------- places
+    def obstacles(self) -> list[Rect]:
+        return [p.rect for n, p in self.scene.layout.props.items() if n not in ("floor", "door")]
+
+    def path_to(self, goal: tuple[float, float]) -> list[tuple[float, float]]:
+        r = self.scene.robot
+        return plan_path((r.x, r.y), goal, self.obstacles(), self.scene.layout.room_rect)
+
+    def remembered_person(self) -> Prop:
+        x, y, yaw = self.person_seen
+        return dataclasses.replace(self.scene.person, x=x, y=y, yaw=yaw)
+
+    def target(self, name: str) -> Prop | None:
+        """A landmark as the robot knows it (the person where it last saw them)."""
+        if name == "person":
+            return self.remembered_person()
+        return self.scene.layout.props.get(name)
+
+    def look_point(self, name: str) -> np.ndarray | None:
+        prop = self.target(name)
+        if name == "floor":
+            return self.scene.robot.to_world((1.0, 0.0, 0.0))
+        return None if prop is None else prop.look_point()
+
+    def see_person(self) -> None:
+        p = self.scene.person
+        self.person_seen = (p.x, p.y, p.yaw)
+
+    def grasp_point(self, item: str, front: bool) -> np.ndarray:
+        lo, hi = self.scene.aabb(item)
+        h = hi[2] - lo[2]
+        z = lo[2] + min(h / 2, 0.08) if front else hi[2] - min(0.04, h / 2)
+        return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, z])
+
+    def towards(self, point) -> np.ndarray:
+        """Horizontal unit vector from the robot's shoulder to a point."""
+        v = np.asarray(point, dtype=float) - self.scene.robot.to_world(rb.SHOULDER)
+        v[2] = 0.0
+        return v / max(float(np.linalg.norm(v)), 1e-9)
+
+    def reachable(self, point, pitches, pose: tuple[float, float, float] | None = None) -> bool:
+        """Whether the hand reaches a world point from the current pose (or from ``pose``)."""
+        body = self.scene.robot
+        if pose is None:
+            local = body.to_base(point)
+        else:
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            dx, dy = point[0] - pose[0], point[1] - pose[1]
+            local = np.array([c * dx + s * dy, -s * dx + c * dy, point[2]])
+        joints, _ = self.rig.arm.solve(local, pitches)
+        return joints is not None
+
+    def free_pose(self, x: float, y: float, yaw: float) -> bool:
+        """Whether the robot can stand there: inside the room, clear of furniture and the person."""
+        fp = Rect(x, y, rb.HALF_LENGTH + 0.03, rb.HALF_WIDTH + 0.03, yaw)
+        room = self.scene.layout.room_rect.grown(-0.05)
+        if not all(room.contains(cx, cy) for cx, cy in fp.corners()):
+            return False
+        return not any(rect_overlap(fp, o) for o in [*self.obstacles(), self.scene.person.rect])
+
+    def pose_to_reach(self, point, pitches, max_move: float = STEP_CLOSER) -> tuple[float, float, float] | None:
+        """The nearest stance, at most ``max_move`` away, from which the hand reaches ``point``, facing it."""
+        body = self.scene.robot
+        best, best_cost = None, math.inf
+        for dist in (0.5, 0.6, 0.42):
+            for k in range(16):
+                a = 2 * math.pi * k / 16
+                x, y = point[0] - (dist + rb.SHOULDER[0]) * math.cos(a), point[1] - (dist + rb.SHOULDER[0]) * math.sin(a)
+                if math.hypot(x - body.x, y - body.y) > max_move:
+                    continue
+                if not self.free_pose(x, y, a) or not self.reachable(point, pitches, (x, y, a)):
+                    continue
+                cost = math.hypot(x - body.x, y - body.y) + 0.2 * abs(wrap(a - body.yaw))
+                if cost < best_cost:
+                    best, best_cost = (x, y, a), cost
+        return best
+
+    def floor_spot(self, around: tuple[float, float], radius: tuple[float, float], heading: float,
+                   bearings: tuple[float, float], item: str) -> tuple[float, float]:
+        """A random open spot on the floor near ``around``: where a dropped thing lands.
+
+        The spot is one a robot could recover from: clear of furniture, not hidden behind
+        any from where the robot stands, and with room for the robot to stand and pick it up.
+        """
+        body = self.scene.robot
+        room = self.scene.layout.room_rect.grown(-0.4)
+        blocks = [*self.obstacles(), self.scene.person.rect]
+        for _ in range(80):
+            r = self.rng.uniform(*radius)
+            a = heading + self.rng.choice([-1, 1]) * self.rng.uniform(*bearings)
+            x, y = around[0] + r * math.cos(a), around[1] + r * math.sin(a)
+            if not room.contains(x, y) or body.footprint().contains(x, y, 0.15):
+                continue
+            if any(o.contains(x, y, 0.25) or o.intersects_segment((body.x, body.y), (x, y)) for o in blocks):
+                continue
+            if self.pose_to_reach(np.array([x, y, 0.03]), TOP_PITCHES) is None:
+                continue
+            return x, y
+        return tuple(body.to_world((-0.6, 0.0, 0.0))[:2])  # behind the robot
+
+    def free_spot(self, item: str, surface: str, pitches, hold_height: float) -> tuple[float, float, float, float] | None:
+        """A free, reachable place for ``item`` on a surface or in a container: x, y, the height there, yaw."""
+        scene = self.scene
+        prop = scene.layout.props.get(surface)
+        if prop is None:
+            return None
+        body = scene.robot
+        if surface == "floor":
+            ahead = body.to_world((rb.SHOULDER[0] + 0.45, 0.0, 0.0))
+            zones = [(Rect(float(ahead[0]), float(ahead[1]), 0.25, 0.3, body.yaw), 0.0)]
+        else:
+            zones = [(z.rect, z.z) for z in prop.zones()]
+        others = [scene.footprint(n).grown(0.02) for n in scene.items if n != item and not scene.holder_of(n)]
+        plan = scene.plans[item]
+        now = quat_yaw(scene.item_pose(item)[1])
+        candidates = []
+        for rect, z in zones:
+            for u in np.linspace(-0.9, 0.9, 7):
+                for v in np.linspace(-0.9, 0.9, 5):
+                    x, y = rect.to_world(u * rect.hx, v * rect.hy)
+                    # keep the object's heading if it fits, else lay it along the zone
+                    yaw = next((a for a in (now, rect.yaw, rect.yaw + math.pi / 2)
+                                if rect.encloses(plan.footprint(x, y, a), 0.02)), None)
+                    if yaw is None:
+                        continue
+                    fp = plan.footprint(x, y, yaw)
+                    if any(rect_overlap(fp, o) for o in others):
+                        continue
+                    if not self.reachable(np.array([x, y, z + hold_height]), pitches):
+                        continue
+                    local = body.to_base((x, y, 0.0))
+                    # straight ahead; into a box, towards its back, where the camera sees over the front wall
+                    depth = 0.3 * (-local[0] if prop.inner() is not None else abs(local[0] - 0.6))
+                    candidates.append((abs(local[1]) + depth, x, y, z, yaw))
+        if not candidates:
+            return None
+        return min(candidates)[1:]
+
+    def hold_height(self, item: str, front: bool) -> float:
+        """How far above the object's bottom the hand holds it, in its resting pose."""
+        *_, z1 = parts_extent(self.scene.plans[item].parts)
+        return min(z1 / 2, 0.08) if front else z1 - min(0.04, z1 / 2)
+
+    # -------------------------------------------------------------- faults
+    def snapshot(self) -> set[Atom]:
+        return self.truth.atoms()
+
+    def record(self, kind: str, step: str, before: Iterable[Atom]) -> None:
+        self.report(fault_record(kind, step, before, self.snapshot()))
+
+    def what_if(self, kind: str, step: str, nominal: Callable[[], Callable[[], None]]) -> Phase:
+        """Record a fault against the nominal outcome: ``nominal()`` sets it up and returns an undo."""
+        def phase():
+            after = self.snapshot()
+            undo = nominal()
+            self.scene.sync()
+            before = self.snapshot()
+            undo()
+            self.scene.sync()
+            self.report(fault_record(kind, step, before, after))
+        return phase
+
+    def person_walks(self, step: str) -> list[Phase]:
+        """The person_moved fault: they walk off to another of their places, one away from the robot."""
+        scene, state = self.scene, {}
+
+        def begin():
+            state["before"] = self.snapshot()
+            here = (scene.person.x, scene.person.y)
+            body = scene.robot
+            others = [p for p in scene.layout.person_places if math.dist(p[:2], here) > 0.5]
+            away = [p for p in others if math.dist(p[:2], (body.x, body.y)) > 1.8] or others
+            x, y, facing = max(away, key=lambda p: math.dist(p[:2], here))
+            state["goal"] = (x, y, facing)
+
+        def walk(dt: float) -> bool:
+            x, y, facing = state["goal"]
+            p = scene.person
+            d = math.dist((p.x, p.y), (x, y))
+            heading = math.atan2(y - p.y, x - p.x)
+            if d <= 1.0 * dt:
+                scene.set_person(x, y, facing)
+                return True
+            scene.set_person(p.x + dt * math.cos(heading), p.y + dt * math.sin(heading), heading)
+            return False
+
+        return [self.do(begin), lambda: Timed("person walks away", self, walk),
+                self.do(lambda: self.record("person_moved", step, state["before"]))]
+
+    def drop_near_robot(self, kind: str, step: str, item: str, bearings: tuple[float, float] = SIDEWAYS) -> list[Phase]:
+        """A slip or miss: the item falls to the floor beside the robot, mostly out of view."""
+        state = {}
+
+        def begin():
+            state["before"] = self.snapshot()
+            body = self.scene.robot
+            x, y = self.floor_spot((body.x, body.y), (0.55, 0.9), body.yaw, bearings, item)
+            self.scene.drop(item, x, y, rng=self.rng)
+        return [self.do(begin), self.settle(), self.do(lambda: self.record(kind, step, state["before"]))]

@@ -1,0 +1,76 @@
+"""The scripted visual search, a stand-in for the learned policy: sweep the head, then turn in place.
+
+Each poll is one egocentric step (look-left/right/up/down moves the pan-tilt, turn-left
+turns the base), followed by a render and a ground-truth check of whether the target is
+in view. The sweep covers pan -90..90 degrees at a low and a level tilt; with the camera's
+58 degree field that is all round the robot after a turn of 120 degrees, three times over.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from vexm_bt.atoms import Atom
+from vexm_bt.sim.geometry import wrap
+from vexm_bt.worlds.base import SearchHandle
+
+_D = math.radians
+# (egocentric action, pan, tilt) for one heading of the base
+SWEEP: tuple[tuple[str, float, float], ...] = (
+    ("look-down", 0.0, _D(-40)), ("look-left", _D(45), _D(-40)), ("look-left", _D(90), _D(-40)),
+    ("look-right", _D(-45), _D(-40)), ("look-right", _D(-90), _D(-40)), ("look-up", _D(-90), _D(-12)),
+    ("look-left", _D(-45), _D(-12)), ("look-left", 0.0, _D(-12)), ("look-left", _D(45), _D(-12)),
+    ("look-left", _D(90), _D(-12)),
+)
+TURN = _D(120)
+
+
+class ScanSearch(SearchHandle):
+    """Look for ``target`` step by step; succeeds with what the robot then sees about it."""
+
+    def __init__(self, lab, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]]):
+        super().__init__(target, budget)
+        self.lab = lab
+        self.perceive = perceive
+        self.script = self._script()
+
+    def _script(self):
+        while True:
+            yield from SWEEP
+            yield ("turn-left", None, None)
+
+    def _seen(self) -> bool:
+        truth = self.lab.truth
+        seen = truth.pixel_counts().get(self.target, 0) >= truth.min_pixels
+        self.target_probability = 1.0 if seen else 0.0
+        return seen
+
+    def _poll(self) -> None:
+        if self.steps == 0 and self._seen():  # already in view: nothing to move
+            self._done()
+            return
+        if self.steps >= self.budget:
+            self.fail(f"{self.target} not found in {self.budget} search steps")
+            return
+        action, pan, tilt = next(self.script)
+        body = self.lab.scene.robot
+        if action == "turn-left":
+            body.set_pose(body.x, body.y, wrap(body.yaw + TURN))
+            body.set_head(0.0, _D(-25))
+        else:
+            body.set_head(pan, tilt)
+        self.lab.scene.sync()
+        self.lab.scene.advance(self.lab.rig.base.poll_dt)
+        self.steps += 1
+        self.last_action = action
+        if self._seen():
+            self._done()
+        elif self.steps >= self.budget:
+            self.fail(f"{self.target} not found in {self.budget} search steps")
+
+    def _done(self) -> None:
+        if self.target == "person":
+            self.lab.see_person()
+        self.perceived = self.perceive([self.target])
+        self.succeed()
