@@ -80,6 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     except VexmError as exc:
         print(f"vexm: error: {exc.render()}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # `vexm plan ... | head`: the reader left, nothing more to say
+        sys.stderr.close()
+        return EXIT_OK
 
 
 # ---------------------------------------------------------------- commands

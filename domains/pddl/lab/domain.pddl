@@ -37,8 +37,9 @@
   (:action approach
     :parameters (?r - mobile ?from - landmark ?to - landmark)
     :precondition (and (closeto ?r ?from) (armstowed ?r))
-    :effect (and (closeto ?r ?to) (not (closeto ?r ?from)) (not (infront ?r ?from))))
+    :effect (and (closeto ?r ?to) (infront ?r ?to) (not (closeto ?r ?from)) (not (infront ?r ?from))))
 
+  ;; approach ends facing the landmark; turn faces it again after a search moved the head or base
   (:action turn
     :parameters (?r - mobile ?l - landmark)
     :precondition (closeto ?r ?l)
