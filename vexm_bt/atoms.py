@@ -8,6 +8,7 @@ from typing import NamedTuple
 from vexm_bt.errors import VexmError
 
 _TOKEN = re.compile(r"\(|\)|[^\s()]+")
+_CONNECTIVES = frozenset({"not", "and", "or", "imply", "forall", "exists", "when"})
 
 
 class Atom(NamedTuple):
@@ -42,7 +43,14 @@ def parse_literal(text: str) -> Literal:
     positive = True
     if tokens[:3] == ["(", "not", "("] and tokens[-2:] == [")", ")"]:
         positive, tokens = False, tokens[2:-1]
-    if len(tokens) < 3 or tokens[0] != "(" or tokens[-1] != ")" or "(" in tokens[1:] or ")" in tokens[1:-1]:
+    if (
+        len(tokens) < 3
+        or tokens[0] != "("
+        or tokens[-1] != ")"
+        or "(" in tokens[1:]
+        or ")" in tokens[1:-1]
+        or tokens[1] in _CONNECTIVES  # "(not on x t)": a keyword is never a predicate
+    ):
         raise VexmError(f"malformed atom {text!r}", fix="write an atom as (predicate arg1 arg2), e.g. (on cup table)")
     return Literal(Atom(tokens[1], tuple(tokens[2:-1])), positive)
 

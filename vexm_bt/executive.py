@@ -70,8 +70,13 @@ class Executive:
         except KeyboardInterrupt:
             interrupted = True
         finally:
-            if self.root.status is Status.RUNNING or interrupted:
-                self.root.stop(Status.INVALID)  # terminate() cancels every running action's goal
+            if interrupted:
+                # Ctrl-C can land in a behaviour's first update(), after initialise() started its
+                # goal but before py_trees marked it RUNNING; Composite.stop() skips such a node.
+                for node in self.root.iterate():
+                    node.stop(Status.INVALID)  # terminate() cancels every running action's goal
+            elif self.root.status is Status.RUNNING:
+                self.root.stop(Status.INVALID)
         wall = time.perf_counter() - start
         if interrupted:
             state = "interrupted"

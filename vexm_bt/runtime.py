@@ -50,7 +50,9 @@ class Runtime:
     def collect_faults(self, plan_id: int) -> None:
         """Log what the world injected during the last action."""
         for record in self.world.drain_faults():
-            entry = {"id": len(self.faults), **record.to_json(), "plan": plan_id, "detected": False, "recovered": False}
+            # every fault logged gets its own id, with effect or without
+            fault_id = len(self.faults) + self.stats["faults_without_effect"]
+            entry = {"id": fault_id, **record.to_json(), "plan": plan_id, "detected": False, "recovered": False}
             self.log.event("fault", **entry)
             if record.effective:
                 self.faults.append(entry)

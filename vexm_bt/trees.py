@@ -431,14 +431,22 @@ class _Builder:
                 f"include cycle through {file}", source=str(path), line=_line(knode), fix="remove the circular include"
             )
         given = dict(values)
-        if "params" in spec:
-            for key, (_, v) in _mapping(spec["params"][1], path, "include params").items():
-                given[key] = _scalar(v, values, path)
+        explicit = _mapping(spec["params"][1], path, "include params") if "params" in spec else {}
+        for key, (_, v) in explicit.items():
+            given[key] = _scalar(v, values, path)
         doc = _compose(file)
         top = _mapping(doc, file, "the included tree file")
         if "root" not in top:
             raise TreeError("included file has no 'root'", source=str(file), line=1, fix="add 'root:'")
         declared = set(_mapping(top["params"][1], file, "'params'")) if "params" in top else set()
+        for key, (k, _) in explicit.items():
+            if key not in declared:  # a parameter passed on purpose that nothing reads is a typo
+                raise TreeError(
+                    f"{file.name} has no parameter {key!r}",
+                    source=str(path),
+                    line=_line(k),
+                    fix=f"it takes {', '.join(sorted(declared)) or 'no parameters'}",
+                )
         inner = _resolve_params(top, {k: v for k, v in given.items() if k in declared}, file)
         self.including.append(file.resolve())
         try:

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import py_trees
 from py_trees.common import Status
 
+from vexm_bt.errors import PlanningError
 from vexm_bt.monitor import Monitor
 from vexm_bt.planning.session import apply_effects, holds
 from vexm_bt.planning.steps import ParsedPlan
@@ -100,7 +101,14 @@ class PlanNode(py_trees.composites.Sequence):
         if self.status is not Status.RUNNING and self.runtime is not None:
             self.repairs = 0
             if not self._still_valid():
-                self.request_replan(reason="the belief changed since compile time")
+                try:
+                    self.request_replan(reason="the belief changed since compile time")
+                except PlanningError as exc:  # the goal is out of reach from here: the plan fails, the run goes on
+                    self.feedback_message = exc.message
+                    self.runtime.log.event("repair", plan=self.plan_id, step=self.step_name(0), ok=False, reason=exc.message)
+                    self.stop(Status.FAILURE)
+                    yield self
+                    return
                 self._splice(0)
         yield from super().tick()
 

@@ -14,7 +14,7 @@ from vexm_bt.errors import PlanningError, VexmError
 
 get_environment().credits_stream = None  # the engines' banners would pollute --json output
 
-_LINE = re.compile(r"line:? (\d+)")
+_LINE = re.compile(r"line:?\s*(\d+)")
 
 
 def read_problem(domain: str | Path, problem: str | Path) -> upm.Problem:
@@ -27,22 +27,23 @@ def read_problem(domain: str | Path, problem: str | Path) -> upm.Problem:
     try:
         parsed = PDDLReader().parse_problem_string(domain_text, problem_text)
     except Exception as exc:  # the reader raises SyntaxError, pyparsing errors and UP errors alike
-        raise _syntax_error(exc, domain, problem, domain_text) from None
+        # Its messages rarely say which file they are about: parse the domain alone to know.
+        try:
+            PDDLReader().parse_problem_string(domain_text)
+        except Exception as domain_exc:
+            raise _syntax_error(domain_exc, domain) from None
+        raise _syntax_error(exc, problem) from None
     check_supported(parsed, domain)
     return parsed
 
 
-def _syntax_error(exc: Exception, domain: Path, problem: Path, domain_text: str) -> VexmError:
-    """Turn a reader exception into one line naming the file and the line."""
+def _syntax_error(exc: Exception, source: Path) -> VexmError:
+    """Turn a reader exception about ``source`` into one line naming the file and the line."""
     text = " ".join(str(exc).split())
     match = _LINE.search(text)
     line = int(match.group(1)) if match else None
-    # The reader parses the domain first; errors it reports while reading the problem mention it.
-    source = problem if "problem" in text.lower() and "domain" not in text.lower() else domain
     if line is None and hasattr(exc, "lineno"):
         line = exc.lineno
-    if line is not None and line > domain_text.count("\n") + 1:
-        source = problem
     message = re.sub(r"Error from line:.*$", "", text).strip() or type(exc).__name__
     return VexmError(
         f"PDDL error: {message[:200]}",
