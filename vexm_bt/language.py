@@ -94,6 +94,22 @@ def load_language(domain_path: Path, predicates: set[str], actions: dict[str, li
             raise VexmError(
                 f"action {name!r}: primal {primal!r} is not a parameter", source=str(path), fix=f"use one of {actions[name]}"
             )
-        fault = tuple(parse_literal(text) for text in spec.get("fault", []))
+        fault = tuple(_fault_literal(text, name, predicates, actions[name], path) for text in spec.get("fault", []))
         infos[name] = ActionInfo(kind, primal, fault)
     return Language(str(path), frozenset(internal), infos)
+
+
+def _fault_literal(text: str, action: str, predicates: set[str], params: list[str], path: Path) -> Literal:
+    """A flip-fault literal, checked against the domain so a typo fails at load time, not mid-run."""
+    try:
+        literal = parse_literal(str(text))
+    except VexmError as exc:
+        raise VexmError(f"action {action!r}: {exc.message}", source=str(path), fix=exc.fix) from None
+    if literal.atom.predicate not in predicates:
+        raise VexmError(f"action {action!r}: fault literal {text!r} uses unknown predicate {literal.atom.predicate!r}",
+                        source=str(path), fix=f"use one of {sorted(predicates)}")
+    unknown = [a for a in literal.atom.args if a.startswith("?") and a not in params]
+    if unknown:
+        raise VexmError(f"action {action!r}: fault literal {text!r} names {unknown[0]!r}, not a parameter",
+                        source=str(path), fix=f"use one of {params} or a constant")
+    return literal
