@@ -54,6 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-ticks", type=int, default=100_000)
     p.add_argument("--retries", type=int, default=10, help="repairs of one plan in a row before it gives up")
     p.add_argument("--search-steps", type=int, default=30, help="steps one visual search may take")
+    p.add_argument("--search", choices=["policy", "scan"], default=None,
+                   help="visual search in the sim world: the learned policy (default when its model loads) or the scripted scan")
+    p.add_argument("--policy", default=None, metavar="PATH", help="weights of the learned search (default models/search_policy.pt)")
     p.add_argument("--planner", choices=["fast-downward", "pyperplan"])
     p.add_argument("--plan-timeout", type=float, default=None)
     p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
@@ -70,12 +73,34 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", required=True)
 
+    p = sub.add_parser("train", help="train a learned model")
+    train = p.add_subparsers(dest="train_command", required=True, parser_class=_Parser)
+    q = train.add_parser("search", help="train the visual-search policy (A3C-LSTM), as python -m vexm_bt.search.train")
+    q.add_argument("--out", default="models", help="folder for search_policy.pt, .json and the manifest")
+    q.add_argument("--config", help="a SearchConfig JSON to start from")
+    q.add_argument("--total-steps", type=int)
+    q.add_argument("--workers", type=int)
+    q.add_argument("--seed", type=int)
+    q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="any other SearchConfig field")
+    q.add_argument("--test-episodes", type=int, default=100, help="held-out episodes per start kind for the manifest")
+    q.add_argument("--no-test", action="store_true", help="skip the held-out evaluation and the manifest")
+    q.add_argument("--no-resume", action="store_true", help="start afresh even if a resume file is there")
+    q.add_argument("--no-progress", action="store_true", help="no progress bar (the default when not on a terminal)")
+
+    p = sub.add_parser("eval", help="evaluate a learned model")
+    ev = p.add_subparsers(dest="eval_command", required=True, parser_class=_Parser)
+    q = ev.add_parser("search", help="the search policy against random and scan on held-out layouts")
+    q.add_argument("--seeds", required=True, metavar="A:B", help="layout seeds A..B-1, one episode of each start kind on each")
+    q.add_argument("--policy", default=None, metavar="PATH", help="weights (default models/search_policy.pt)")
+    q.add_argument("--json", action="store_true", help="print one JSON object on one line")
+
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
+        args.argv = list(sys.argv[1:] if argv is None else argv)  # for the training manifest's command
         return _COMMANDS[args.command](args)
     except VexmError as exc:
         print(f"vexm: error: {exc.render()}", file=sys.stderr)
@@ -157,11 +182,16 @@ def _make_world(args, loaded):
 
         if args.checks:
             raise VexmError("--checks applies to --world sim only", fix="drop --checks")
+        if args.search or args.policy:
+            raise VexmError("--search and --policy apply to --world sim only", fix="drop them, or run with --world sim")
         return SymbolicWorld(loaded.session, args.faults, seed=args.seed)
     from vexm_bt.worlds.sim import SimWorld  # pybullet loads only when the sim is chosen
 
+    if args.policy and args.search == "scan":
+        raise VexmError("--policy applies to --search policy only", fix="drop --policy, or use --search policy")
     return SimWorld(
-        seed=args.seed, init_atoms=set(loaded.session.initial_state), faults=args.faults, checks=args.checks or "oracle"
+        seed=args.seed, init_atoms=set(loaded.session.initial_state), faults=args.faults, checks=args.checks or "oracle",
+        search=args.search, policy_path=args.policy,
     )
 
 
@@ -273,7 +303,101 @@ def cmd_sim(args) -> int:
     return EXIT_OK
 
 
-_COMMANDS = {"plan": cmd_plan, "goals": cmd_goals, "tree": cmd_tree, "run": cmd_run, "sim": cmd_sim}
+def _search_config(args):
+    """The SearchConfig of ``vexm train search``: the defaults or ``--config``, then the flags, then ``--set``."""
+    import dataclasses
+
+    from vexm_bt.search.config import SearchConfig
+
+    try:
+        config = SearchConfig.load(args.config) if args.config else SearchConfig()
+    except (OSError, ValueError) as exc:
+        raise VexmError(f"unreadable search config: {exc}", source=args.config, fix="give a SearchConfig JSON") from None
+    overrides = {k: v for k, v in (("total_steps", args.total_steps), ("workers", args.workers), ("seed", args.seed)) if v is not None}
+    values = dataclasses.replace(config, **overrides).to_json()
+    for item in args.set:
+        key, sep, raw = item.partition("=")
+        if not sep or key not in values:
+            raise VexmError(f"--set {item!r}: expected KEY=VALUE", fix=f"KEY one of {', '.join(values)}")
+        try:
+            values[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            values[key] = raw  # a bare word: a string field
+    try:
+        return SearchConfig.from_json(values)
+    except ValueError as exc:
+        raise VexmError(f"--set: {exc}", fix="e.g. --set total_steps=200000") from None
+
+
+def cmd_train(args) -> int:
+    import shlex
+
+    from vexm_bt.search.config import TEST_LAYOUTS_START
+    from vexm_bt.search.evaluate import evaluate
+    from vexm_bt.search.train import WEIGHTS, train, write_manifest
+
+    config = _search_config(args)
+    if args.test_episodes < 1:
+        raise VexmError(f"--test-episodes must be at least 1, got {args.test_episodes}", fix="e.g. --test-episodes 100")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise VexmError("--out exists and is not a folder", source=str(out), fix="give a folder path")
+    progress = not args.no_progress and sys.stderr.isatty()
+    try:
+        summary = train(config, out, progress=progress, resume=not args.no_resume, log=lambda line: print(line, file=sys.stderr, flush=True))
+    except ValueError as exc:  # a resume file from other settings
+        raise VexmError(str(exc), fix="delete the resume file, or pass --no-resume") from None
+    print(f"trained {summary['steps']} steps in {summary['wall_s']:.0f} s; weights in {out / WEIGHTS}", file=sys.stderr)
+    if args.no_test:
+        return EXIT_OK
+    metrics = evaluate(out / WEIGHTS, args.test_episodes, TEST_LAYOUTS_START, config.starts)
+    greedy = evaluate(out / WEIGHTS, args.test_episodes, TEST_LAYOUTS_START, config.starts, baselines=False, greedy=True)
+    write_manifest(out, "vexm " + shlex.join(args.argv), config, summary, metrics, {"metrics_greedy": greedy["policy"]})
+    print(json.dumps({k: metrics[k] for k in ("policy", "random", "scan")}), flush=True)
+    return EXIT_OK
+
+
+def parse_seed_range(text: str) -> tuple[int, int]:
+    """``A:B`` -> (A, B), integers with 0 <= A < B; anything else is a VexmError."""
+    a, sep, b = text.partition(":")
+    try:
+        lo, hi = int(a), int(b)
+    except ValueError:
+        lo = hi = None
+    if not sep or lo is None or not 0 <= lo < hi:
+        raise VexmError(f"--seeds {text!r}: expected A:B, integers with 0 <= A < B", fix="e.g. --seeds 1000000:1000100")
+    return lo, hi
+
+
+def _eval_part(part: dict) -> dict:
+    keep = ("success", "mean_steps", "mean_steps_all")
+    out = {k: part[k] for k in keep}
+    if "by_start" in part:
+        out["by_start"] = {kind: {k: v[k] for k in keep} for kind, v in part["by_start"].items()}
+    return out
+
+
+def cmd_eval(args) -> int:
+    lo, hi = parse_seed_range(args.seeds)
+    from vexm_bt.search.agent import DEFAULT_PATH, SearchAgent
+    from vexm_bt.search.evaluate import evaluate, format_table
+
+    agent = SearchAgent.load(args.policy or DEFAULT_PATH)  # a bad file is a one-line ModelFileError before any episode
+    result = evaluate(agent, hi - lo, lo)
+    if args.json:
+        out = {name: _eval_part(result[name]) for name in ("policy", "random", "scan")}
+        out["episodes"] = result["episodes"]
+        print(json.dumps(out))
+    else:
+        print(f"{result['episodes']} episodes on layout seeds {lo}:{hi} ({result['episodes_per_start']} per start kind)")
+        print(format_table(result))
+        if result.get("steps_ratio_vs_scan") is not None:
+            print(f"mean steps policy / scan: {result['steps_ratio_vs_scan']:.2f}")
+    return EXIT_OK
+
+
+_COMMANDS = {"plan": cmd_plan, "goals": cmd_goals, "tree": cmd_tree, "run": cmd_run, "sim": cmd_sim,
+             "train": cmd_train, "eval": cmd_eval}
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from vexm_bt.sim.truth import Truth
 from vexm_bt.worlds.base import SearchHandle, World
 
 CHECKS = ("oracle",)
+SEARCHES = ("policy", "scan")  # the learned A3C-LSTM search, the scripted sweep
 
 
 class SimWorld(World):
@@ -29,18 +31,21 @@ class SimWorld(World):
 
     ``checks="oracle"`` answers checks from the simulator's ground truth (1.0 or 0.0).
     Faults follow ``faults`` (see :mod:`vexm_bt.sim.faults`), drawn from ``fault_seed``
-    (the scene's seed when not given).
+    (the scene's seed when not given). ``search="policy"`` searches with the learned policy
+    (``policy_path``, or ``models/search_policy.pt``), ``"scan"`` with the scripted sweep; left
+    None it is the policy when the default model loads, else the scan, with a warning on stderr.
     """
 
     name = "sim"
 
     def __init__(self, seed: int, init_atoms: Iterable[Atom] | None = None, faults: str = "", checks: str = "oracle",
                  fault_seed: int | None = None, width: int | None = None, height: int | None = None,
-                 description: dict | None = None):
+                 description: dict | None = None, search: str | None = None, policy_path: str | Path | None = None):
         super().__init__()
         if checks not in CHECKS:
             raise VexmError(f"unknown checks '{checks}' for the sim world",
                             fix=f"use one of {', '.join(CHECKS)} (the visual stream does not answer sim checks yet)")
+        self.agent = self._search_agent(search, policy_path, seed)  # before building: a bad model file costs no scene
         self.injector = FaultInjector(faults, seed if fault_seed is None else fault_seed)
         self.scene = build_scene(seed, init_atoms, description)
         camera = CameraModel.from_config(self.scene.layout.robot_config.get("camera"), width, height)
@@ -51,6 +56,29 @@ class SimWorld(World):
         self.checks = checks
         self._initial = self.truth.state()
 
+    @staticmethod
+    def _search_agent(search: str | None, policy_path, seed: int):
+        if search not in (None, *SEARCHES):
+            raise VexmError(f"unknown search '{search}' for the sim world", fix=f"use one of {', '.join(SEARCHES)}")
+        if search is None:
+            # the scan is the default: in the pybullet lab the learned policy does not beat it yet
+            # (it was trained on the layout-box environment; see the README's visual search section)
+            search = "policy" if policy_path is not None else "scan"
+        if search == "scan":
+            if policy_path is not None:
+                raise VexmError("a policy file applies to the learned search only", fix="drop it, or search with 'policy'")
+            return None
+        try:
+            from vexm_bt.sim.policy_search import load_agent
+        except ImportError as exc:
+            raise VexmError(f"the learned search needs torch and gymnasium ({exc})", fix="install them, or search with 'scan'") from None
+        return load_agent(policy_path, seed)
+
+    @property
+    def search_policy(self) -> str:
+        """Which search ``search()`` runs: "a3c-lstm" or "scan"."""
+        return "scan" if self.agent is None else "a3c-lstm"
+
     def faults_append(self, record) -> None:
         self.faults.append(record)  # looked up each time: drain_faults swaps the list
 
@@ -60,7 +88,13 @@ class SimWorld(World):
         return start_action(self.lab, step.name, step.action, step.args, fault)
 
     def search(self, target: str, budget: int) -> SearchHandle:
-        return ScanSearch(self.lab, target, budget, self.perceive_about)
+        if self.agent is not None:
+            from vexm_bt.sim.policy_search import PolicySearch
+
+            return PolicySearch(self.lab, target, budget, self.perceive_about, self.agent)
+        handle = ScanSearch(self.lab, target, budget, self.perceive_about)
+        handle.policy = "scan"  # what the run log's search_start names
+        return handle
 
     # ------------------------------------------------------------ looking
     def sense(self, atoms: Sequence[Atom]) -> list[float]:
