@@ -25,8 +25,8 @@ from vexm_bt.search.agent import DEFAULT_PATH, SearchAgent
 from vexm_bt.search.camera import FLOOR_GRID
 from vexm_bt.search.env import ACTIONS, Motion
 from vexm_bt.sim.geometry import wrap
+from vexm_bt.sim.search import SimSearch
 from vexm_bt.vision.mental_map import CLASSES, Detection, Relation, class_index, render_mental_map
-from vexm_bt.worlds.base import SearchHandle
 
 POLICY_NAME = "a3c-lstm"
 REFERENCE_PIXELS = 320 * 240  # the image the config's min_pixels is counted in
@@ -159,16 +159,14 @@ def target_class(scene, target: str) -> str:
 # ------------------------------------------------------------------ the search
 
 
-class PolicySearch(SearchHandle):
+class PolicySearch(SimSearch):
     """Look for ``target`` with the learned policy; succeeds with what the robot then sees about it."""
 
     policy = POLICY_NAME
 
     def __init__(self, lab, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]], agent: SearchAgent,
                  motion: Motion | None = None):
-        super().__init__(target, budget)
-        self.lab = lab
-        self.perceive = perceive
+        super().__init__(lab, target, budget, perceive)
         self.agent = agent
         self.motion = motion or Motion()
         self.state = agent.initial_state()
@@ -177,30 +175,12 @@ class PolicySearch(SearchHandle):
         self.blocked = 0  # actions a limit or an obstacle stopped (for diagnosis)
         self._goal: GoalHandle | None = None
 
-    def _seen(self) -> bool:
-        # ground truth, as the scripted scan: the visual stream that would answer this does not exist yet
-        truth = self.lab.truth
-        seen = truth.pixel_counts().get(self.target, 0) >= truth.min_pixels
-        self.target_probability = 1.0 if seen else 0.0
-        return seen
-
-    def _poll(self) -> None:
-        if self.steps == 0 and self._seen():  # already in view: nothing to move
-            self._done()
-            return
-        if self.steps >= self.budget:
-            self.fail(f"{self.target} not found in {self.budget} search steps")
-            return
+    def _step(self) -> str:
         obs = observation(self.lab, self.agent.config, self.target_cls, self.prev_action)
         action, self.state = self.agent.act(obs, self.state)
         self._execute(ACTIONS[action])
         self.prev_action = action
-        self.steps += 1
-        self.last_action = ACTIONS[action]
-        if self._seen():
-            self._done()
-        elif self.steps >= self.budget:
-            self.fail(f"{self.target} not found in {self.budget} search steps")
+        return ACTIONS[action]
 
     def _execute(self, name: str) -> None:
         """Carry out one egocentric action on the drivers, to its end (a few driver slices at most)."""
@@ -248,9 +228,3 @@ class PolicySearch(SearchHandle):
     def _cancel(self) -> None:
         if self._goal is not None:
             self._goal.cancel()
-
-    def _done(self) -> None:
-        if self.target == "person":
-            self.lab.see_person()
-        self.perceived = self.perceive([self.target])
-        self.succeed()

@@ -26,21 +26,25 @@ SWEEP: tuple[tuple[str, float, float], ...] = (
 TURN = _D(120)
 
 
-class ScanSearch(SearchHandle):
-    """Look for ``target`` step by step; succeeds with what the robot then sees about it."""
+class SimSearch(SearchHandle):
+    """A search in the simulated lab: one egocentric step per poll, then a look for the target.
+
+    Subclasses say what the step is (``_step`` returns the action's name); finding the target
+    by ground-truth visibility and reporting what is then seen about it are shared.
+    """
+
+    policy = "scan"
 
     def __init__(self, lab, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]]):
         super().__init__(target, budget)
         self.lab = lab
         self.perceive = perceive
-        self.script = self._script()
 
-    def _script(self):
-        while True:
-            yield from SWEEP
-            yield ("turn-left", None, None)
+    def _step(self) -> str:
+        raise NotImplementedError
 
     def _seen(self) -> bool:
+        # ground truth: the visual stream that would answer this does not exist yet
         truth = self.lab.truth
         seen = truth.pixel_counts().get(self.target, 0) >= truth.min_pixels
         self.target_probability = 1.0 if seen else 0.0
@@ -53,17 +57,8 @@ class ScanSearch(SearchHandle):
         if self.steps >= self.budget:
             self.fail(f"{self.target} not found in {self.budget} search steps")
             return
-        action, pan, tilt = next(self.script)
-        body = self.lab.scene.robot
-        if action == "turn-left":
-            body.set_pose(body.x, body.y, wrap(body.yaw + TURN))
-            body.set_head(0.0, _D(-25))
-        else:
-            body.set_head(pan, tilt)
-        self.lab.scene.sync()
-        self.lab.scene.advance(self.lab.rig.base.poll_dt)
+        self.last_action = self._step()
         self.steps += 1
-        self.last_action = action
         if self._seen():
             self._done()
         elif self.steps >= self.budget:
@@ -74,3 +69,28 @@ class ScanSearch(SearchHandle):
             self.lab.see_person()
         self.perceived = self.perceive([self.target])
         self.succeed()
+
+
+class ScanSearch(SimSearch):
+    """The scripted sweep: the head through SWEEP, then a turn in place, over and over."""
+
+    def __init__(self, lab, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]]):
+        super().__init__(lab, target, budget, perceive)
+        self.script = self._script()
+
+    def _script(self):
+        while True:
+            yield from SWEEP
+            yield ("turn-left", None, None)
+
+    def _step(self) -> str:
+        action, pan, tilt = next(self.script)
+        body = self.lab.scene.robot
+        if action == "turn-left":
+            body.set_pose(body.x, body.y, wrap(body.yaw + TURN))
+            body.set_head(0.0, _D(-25))
+        else:
+            body.set_head(pan, tilt)
+        self.lab.scene.sync()
+        self.lab.scene.advance(self.lab.rig.base.poll_dt)
+        return action

@@ -92,9 +92,7 @@ class SimWorld(World):
             from vexm_bt.sim.policy_search import PolicySearch
 
             return PolicySearch(self.lab, target, budget, self.perceive_about, self.agent)
-        handle = ScanSearch(self.lab, target, budget, self.perceive_about)
-        handle.policy = "scan"  # what the run log's search_start names
-        return handle
+        return ScanSearch(self.lab, target, budget, self.perceive_about)
 
     # ------------------------------------------------------------ looking
     def sense(self, atoms: Sequence[Atom]) -> list[float]:
