@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 from vexm_bt.errors import VexmError
+from vexm_bt.search.options import add_arguments as add_train_arguments
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -76,16 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train a learned model")
     train = p.add_subparsers(dest="train_command", required=True, parser_class=_Parser)
     q = train.add_parser("search", help="train the visual-search policy (A3C-LSTM), as python -m vexm_bt.search.train")
-    q.add_argument("--out", default="models", help="folder for search_policy.pt, .json and the manifest")
-    q.add_argument("--config", help="a SearchConfig JSON to start from")
-    q.add_argument("--total-steps", type=int)
-    q.add_argument("--workers", type=int)
-    q.add_argument("--seed", type=int)
-    q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="any other SearchConfig field")
-    q.add_argument("--test-episodes", type=int, default=100, help="held-out episodes per start kind for the manifest")
-    q.add_argument("--no-test", action="store_true", help="skip the held-out evaluation and the manifest")
-    q.add_argument("--no-resume", action="store_true", help="start afresh even if a resume file is there")
-    q.add_argument("--no-progress", action="store_true", help="no progress bar (the default when not on a terminal)")
+    add_train_arguments(q)  # the same options as python -m vexm_bt.search.train
 
     p = sub.add_parser("eval", help="evaluate a learned model")
     ev = p.add_subparsers(dest="eval_command", required=True, parser_class=_Parser)

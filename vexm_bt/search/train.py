@@ -31,6 +31,7 @@ from vexm_bt.search.config import TEST_LAYOUTS_START, VAL_LAYOUTS_START, SearchC
 from vexm_bt.search.evaluate import evaluate
 from vexm_bt.search.model import SearchNet
 from vexm_bt.search.optim import SharedRMSprop
+from vexm_bt.search.options import add_arguments
 from vexm_bt.search.scene import SceneCache
 from vexm_bt.search.worker import worker
 
@@ -305,16 +306,7 @@ def _parse_set(items: Sequence[str], config: SearchConfig) -> SearchConfig:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="python -m vexm_bt.search.train", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="models", help="folder for search_policy.pt, .json and the manifest")
-    parser.add_argument("--config", help="a SearchConfig JSON to start from")
-    parser.add_argument("--total-steps", type=int)
-    parser.add_argument("--workers", type=int)
-    parser.add_argument("--seed", type=int)
-    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="any other SearchConfig field")
-    parser.add_argument("--test-episodes", type=int, default=100, help="held-out episodes per start kind for the manifest")
-    parser.add_argument("--no-test", action="store_true", help="skip the held-out evaluation and the manifest")
-    parser.add_argument("--no-resume", action="store_true", help="start afresh even if a resume file is there")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar (the default when not on a terminal)")
+    add_arguments(parser)
     args = parser.parse_args(argv)
     config = SearchConfig.load(args.config) if args.config else SearchConfig()
     overrides = {
