@@ -15,6 +15,7 @@ import pytest
 
 pytest.importorskip("pybullet")
 
+from tests.lab_problems import init_of  # noqa: E402
 from vexm_bt.atoms import Atom, Literal  # noqa: E402
 from vexm_bt.drivers.goals import GoalStatus  # noqa: E402
 from vexm_bt.planning.steps import ActionKind, Step  # noqa: E402
@@ -81,14 +82,6 @@ def run(world: SimWorld, s: Step, max_polls: int = 400) -> int:
 
 def unmet_effects(world: SimWorld, s: Step) -> list[str]:
     return [str(e) for e in s.effects if world.truth.holds(e.atom) != e.positive]
-
-
-def init_of(problem: str) -> list[Atom]:
-    from vexm_bt.atoms import parse_literal
-
-    text = (LAB / "problems" / f"{problem}.pddl").read_text()
-    block = text[text.index("(:init") + len("(:init"): text.index("(:goal")]
-    return [parse_literal(m).atom for m in re.findall(r"\([a-z-]+(?: [a-z-]+)+\)", block)]
 
 
 EVERY_ACTION = [

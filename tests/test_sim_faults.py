@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import re
-from pathlib import Path
-
 import pytest
 
 pytest.importorskip("pybullet")
 
+from tests.lab_problems import init_of  # noqa: E402
 from vexm_bt.atoms import Atom, parse_literal  # noqa: E402
 from vexm_bt.drivers.goals import GoalStatus  # noqa: E402
 from vexm_bt.errors import VexmError  # noqa: E402
@@ -16,14 +14,7 @@ from vexm_bt.planning.steps import ActionKind, Step  # noqa: E402
 from vexm_bt.sim.faults import FaultInjector, parse_faults  # noqa: E402
 from vexm_bt.worlds.sim import SimWorld  # noqa: E402
 
-PROBLEMS = Path(__file__).resolve().parents[1] / "domains" / "pddl" / "lab" / "problems"
 R, H = "robot", "robothand"
-
-
-def init_of(problem: str) -> list[Atom]:
-    text = (PROBLEMS / f"{problem}.pddl").read_text()
-    block = text[text.index("(:init") + len("(:init"): text.index("(:goal")]
-    return [parse_literal(m).atom for m in re.findall(r"\([a-z-]+(?: [a-z-]+)+\)", block)]
 
 
 def run(world: SimWorld, action: str, *args: str) -> GoalStatus:

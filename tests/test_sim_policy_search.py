@@ -11,7 +11,8 @@ import pytest
 pytest.importorskip("pybullet")
 pytest.importorskip("torch")
 
-from tests.test_sim_search import init_of, run  # noqa: E402
+from tests.lab_problems import init_of  # noqa: E402
+from tests.test_sim_search import run  # noqa: E402
 from vexm_bt.atoms import Atom  # noqa: E402
 from vexm_bt.drivers.goals import GoalStatus  # noqa: E402
 from vexm_bt.errors import ModelFileError, VexmError  # noqa: E402
