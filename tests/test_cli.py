@@ -222,7 +222,7 @@ def test_bad_faults_spec(capsys, tmp_path, spec, words):
         (["run", str(BRING), "--domain", str(DOMAIN)], "not both"),
         (["run", "--domain", str(DOMAIN), "--problem", str(PROBLEM), "--param", "object=cup"], "--param applies to tree files"),
         (["run", str(BRING), "--retries", "-1"], "must be positive"),
-        (["run", str(BRING), "--checks", "vision"], "--checks applies to --world sim"),
+        (["run", str(BRING), "--checks", "vision"], "apply to --world sim only"),
         (["run", str(BRING), "--param", "object"], "bad --param"),
         (["run", str(BRING), "--param", "object=kettle"], "is not one of"),
         (["tree", str(BRING), "--param", "colour=red"], "unknown parameter 'colour'"),

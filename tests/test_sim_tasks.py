@@ -16,7 +16,7 @@ OBJECTS = [("bring_object", o) for o in ("spraybottle", "screwdriver", "hammer",
 OBJECTS += [("put_away", o) for o in ("screwdriver", "hammer", "spanner")]
 
 
-def _run(tree: str, params: dict, seed: int, faults: str, folder: Path, capsys) -> tuple[int, dict]:
+def _run(tree: str, params: dict, seed: int, faults: str, folder: Path, capsys, checks: str = "oracle") -> tuple[int, dict]:
     args = [x for k, v in params.items() for x in ("--param", f"{k}={v}")]
     code = cli.main(
         [
@@ -26,7 +26,7 @@ def _run(tree: str, params: dict, seed: int, faults: str, folder: Path, capsys) 
             "--world",
             "sim",
             "--checks",
-            "oracle",
+            checks,
             "--faults",
             faults,
             "--seed",

@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
+from vexm_bt import cli_experiment, cli_vision
 from vexm_bt.errors import VexmError
 from vexm_bt.search.options import add_arguments as add_train_arguments
 
@@ -47,7 +47,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--problem")
     p.add_argument("--param", action="append", default=[], metavar="K=V")
     p.add_argument("--world", default="symbolic", choices=["symbolic", "sim"])
-    p.add_argument("--checks", default=None, choices=["oracle", "vision"], help="who answers the checks in the sim world")
+    p.add_argument("--checks", default=None, choices=["vision", "oracle"],
+                   help="who answers the checks in the sim world: the visual stream (default) or the ground truth")
+    p.add_argument("--buffer", type=int, default=None, metavar="L", help="frames per channel of the visual stream (default 3)")
+    p.add_argument("--models", default=None, metavar="DIR", help="folder of the visual stream's models (default models/)")
     p.add_argument("--faults", default="", help="e.g. noop:0.3,flip:0.3 (symbolic)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--log", default=None, help="run folder (default runs/<tree>-<time>)")
@@ -78,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     train = p.add_subparsers(dest="train_command", required=True, parser_class=_Parser)
     q = train.add_parser("search", help="train the visual-search policy (A3C-LSTM), as python -m vexm_bt.search.train")
     add_train_arguments(q)  # the same options as python -m vexm_bt.search.train
+    cli_vision.add_train_parsers(train)
 
     p = sub.add_parser("eval", help="evaluate a learned model")
     ev = p.add_subparsers(dest="eval_command", required=True, parser_class=_Parser)
@@ -85,6 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--seeds", required=True, metavar="A:B", help="layout seeds A..B-1, one episode of each start kind on each")
     q.add_argument("--policy", default=None, metavar="PATH", help="weights (default models/search_policy.pt)")
     q.add_argument("--json", action="store_true", help="print one JSON object on one line")
+    cli_vision.add_eval_parsers(ev)
+    cli_vision.add_bench_parser(sub)
+    cli_experiment.add_parsers(sub)
 
     return parser
 
@@ -154,126 +161,24 @@ def cmd_tree(args) -> int:
     return EXIT_OK
 
 
-def _load_for_run(args):
-    from vexm_bt.trees import load_tree, parse_params, tree_for_problem
-
-    if args.tree and (args.domain or args.problem):
-        raise VexmError("give either a tree file or --domain and --problem, not both", fix="drop one")
-    if args.tree:
-        return load_tree(args.tree, parse_params(args.param), planner=args.planner, timeout=args.plan_timeout)
-    if not (args.domain and args.problem):
-        raise VexmError("nothing to run", fix="give a tree file, or --domain D --problem P")
-    if args.param:
-        raise VexmError("--param applies to tree files only", fix="drop --param or give a tree file")
-    return tree_for_problem(args.domain, args.problem, planner=args.planner, timeout=args.plan_timeout)
-
-
-def _make_world(args, loaded):
-    if args.world == "symbolic":
-        from vexm_bt.worlds.symbolic import SymbolicWorld
-
-        if args.checks:
-            raise VexmError("--checks applies to --world sim only", fix="drop --checks")
-        if args.search or args.policy:
-            raise VexmError("--search and --policy apply to --world sim only", fix="drop them, or run with --world sim")
-        return SymbolicWorld(loaded.session, args.faults, seed=args.seed)
-    from vexm_bt.worlds.sim import SimWorld  # pybullet loads only when the sim is chosen
-
-    if args.policy and args.search == "scan":
-        raise VexmError("--policy applies to --search policy only", fix="drop --policy, or use --search policy")
-    return SimWorld(
-        seed=args.seed, init_atoms=set(loaded.session.initial_state), faults=args.faults, checks=args.checks or "oracle",
-        search=args.search, policy_path=args.policy,
-    )
-
-
 def cmd_run(args) -> int:
-    from vexm_bt.executive import Executive
-    from vexm_bt.runlog import RunLog
-    from vexm_bt.runtime import Budgets, Runtime
+    from vexm_bt.running import run_task
 
-    if args.retries < 0 or args.search_steps < 1 or args.max_ticks < 1 or args.rate < 0:
-        raise VexmError("--retries, --search-steps, --max-ticks and --rate must be positive", fix="e.g. --retries 10")
-    loaded = _load_for_run(args)
-    world = _make_world(args, loaded)
-    folder = Path(args.log) if args.log else Path("runs") / f"{loaded.name}-{time.strftime('%Y%m%d-%H%M%S')}-s{args.seed}"
-    log = RunLog(folder)
-    runtime = Runtime(loaded.session, world, log, Budgets(search_steps=args.search_steps, retries=args.retries))
-    log.event("run_start", tree=str(loaded.source), params=loaded.params, world=world.name, faults=args.faults, seed=args.seed)
-    _log_plans(log, loaded.root)
-    executive = Executive(loaded.root, runtime, rate_hz=args.rate, max_ticks=args.max_ticks)
-    executive.setup()
-    live = sys.stdout.isatty() and not args.json and not args.quiet
-    try:
-        if live:
-            from vexm_bt.view import LiveView
-
-            with LiveView(f"vexm run {loaded.name} ({world.name})") as view:
-                executive.on_tick = view.update
-                result = executive.run()
-        else:
-            if not args.json and not args.quiet:
-                from vexm_bt.view import PlainView
-
-                PlainView(log, sys.stdout)
-            result = executive.run()
-    finally:
-        world.close()
-    summary = _summary(result, runtime, loaded, args, folder)
-    log.write_summary(summary)
-    log.close()
+    if args.json or args.quiet:
+        view = "none"
+    else:
+        view = "live" if sys.stdout.isatty() else "plain"
+    summary = run_task(args, view=view)
     if args.json:
         print(json.dumps(summary))
     else:
         print(
-            f"{result.status}: {summary['actions_executed']} actions, {summary['checks']} checks, "
+            f"{summary['status']}: {summary['actions_executed']} actions, {summary['checks']} checks, "
             f"{summary['failures_detected']} failures detected, {summary['searches']} searches, "
             f"{summary['replans']} replans, faults {summary['faults_detected']}/{summary['faults_injected']} detected, "
-            f"{summary['faults_recovered']} recovered; {result.ticks} ticks in {result.wall_s:.2f} s; log {folder}"
+            f"{summary['faults_recovered']} recovered; {summary['ticks']} ticks in {summary['wall_s']:.2f} s; log {summary['log']}"
         )
-    return EXIT_OK if result.success else EXIT_FAILED
-
-
-def _log_plans(log, root) -> None:
-    from vexm_bt.bt.plan_node import PlanNode
-
-    for node in root.iterate():
-        if isinstance(node, PlanNode):
-            log.event(
-                "plan",
-                plan=node.plan_id,
-                goal=[str(g) for g in node.goal],
-                planner=node.plan.planner,
-                plan_s=round(node.plan.plan_s, 4),
-                steps=[s.name for s in node.plan.steps],
-                kinds=[s.kind.value for s in node.plan.steps],
-            )
-
-
-def _summary(result, runtime, loaded, args, folder) -> dict:
-    stats, faults = runtime.stats, runtime.faults
-    return {
-        "success": result.success,
-        "status": result.status,
-        "actions_executed": stats["actions_executed"],
-        "checks": stats["checks"],
-        "failures_detected": stats["failures_detected"],
-        "searches": stats["searches"],
-        "replans": stats["replans"],
-        "ticks": result.ticks,
-        "wall_s": round(result.wall_s, 3),
-        "faults_injected": len(faults),
-        "faults_detected": sum(f["detected"] for f in faults),
-        "faults_recovered": sum(f["recovered"] for f in faults),
-        "faults_without_effect": stats["faults_without_effect"],
-        "false_alarms": stats["false_alarms"],
-        "faults": faults,
-        "tree": str(loaded.source),
-        "params": loaded.params,
-        "world": runtime.world.name,
-        "seed": args.seed,
-        "log": str(folder),
-    }
+    return EXIT_OK if summary["success"] else EXIT_FAILED
 
 
 def cmd_sim(args) -> int:
@@ -324,6 +229,8 @@ def _search_config(args):
 def cmd_train(args) -> int:
     import shlex
 
+    if args.train_command in cli_vision.TRAIN_COMMANDS:
+        return cli_vision.cmd_train(args)
     from vexm_bt.search.config import TEST_LAYOUTS_START
     from vexm_bt.search.evaluate import evaluate
     from vexm_bt.search.train import WEIGHTS, train, write_manifest
@@ -371,6 +278,8 @@ def _eval_part(part: dict) -> dict:
 
 def cmd_eval(args) -> int:
     lo, hi = parse_seed_range(args.seeds)
+    if args.eval_command in cli_vision.EVAL_COMMANDS:
+        return cli_vision.cmd_eval(args, lo, hi)
     from vexm_bt.search.agent import DEFAULT_PATH, SearchAgent
     from vexm_bt.search.evaluate import evaluate, format_table
 
@@ -389,7 +298,8 @@ def cmd_eval(args) -> int:
 
 
 _COMMANDS = {"plan": cmd_plan, "goals": cmd_goals, "tree": cmd_tree, "run": cmd_run, "sim": cmd_sim,
-             "train": cmd_train, "eval": cmd_eval}
+             "train": cmd_train, "eval": cmd_eval, "bench": lambda args: cli_vision.cmd_bench(args),
+             **dict.fromkeys(cli_experiment.COMMANDS, cli_experiment.cmd)}
 
 
 if __name__ == "__main__":

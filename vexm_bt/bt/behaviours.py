@@ -7,6 +7,7 @@ connects to the world; ``initialise`` starts a goal; ``update`` only polls;
 
 from __future__ import annotations
 
+import time
 from typing import TYPE_CHECKING
 
 import py_trees
@@ -54,13 +55,16 @@ class Check(RuntimeBehaviour):
         # computed once: a check runs every time its action is tried
         self._atoms = [lit.atom for lit in literals]
         self._negated = [not lit.positive for lit in literals]
+        self._expected = [lit.positive for lit in literals]
         self._texts = [str(lit) for lit in literals]
         self._monitor_phase = "post" if phase == "goal" else phase
 
     def update(self) -> Status:
         rt = self.runtime
         rt.stats["checks"] += 1
-        probabilities = rt.world.sense(self._atoms) if self._atoms else []
+        started = time.perf_counter()
+        probabilities = rt.world.check(self._atoms, self._expected) if self._atoms else []
+        sense_s = time.perf_counter() - started
         loss = condition_loss(probabilities, self._negated)
         row = self.monitor.update(self.index, self._monitor_phase, loss)
         search = self.monitor.search_needed(self.index, self._monitor_phase)
@@ -80,6 +84,7 @@ class Check(RuntimeBehaviour):
             "tau_next": float(row[self.monitor.next_index(self.index)]),
             "tau_fail": float(row[-1]),
             "holds": ok,
+            "sense_s": round(sense_s, 5),  # time the world took to answer: the report's time per check
         }
         rt.current["check"] = event
         rt.current["T_row"] = row

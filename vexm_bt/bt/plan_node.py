@@ -19,6 +19,13 @@ if TYPE_CHECKING:
 _ids = itertools.count()
 
 
+def reset_plan_ids() -> None:
+    """Number plans from 0 again, so a run in a process that ran others (an experiment's episodes)
+    logs the plan ids a fresh ``vexm run`` would: the same episode gives the same log anywhere."""
+    global _ids
+    _ids = itertools.count()
+
+
 class PlanNode(py_trees.composites.Sequence):
     """One plan of a task: its steps as monitored actions, then a check of its goal.
 
@@ -69,6 +76,7 @@ class PlanNode(py_trees.composites.Sequence):
             goal=[str(g) for g in self.goal],
             reason=reason,
             steps=[s.name for s in plan.steps],
+            primals=[s.primal for s in plan.steps],
             planner=plan.planner,
             plan_s=round(plan.plan_s, 4),
         )

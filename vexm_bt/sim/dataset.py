@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import json
 import math
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +42,7 @@ def rle(mask: np.ndarray) -> dict:
     return {"size": [int(mask.shape[0]), int(mask.shape[1])], "counts": [int(r) for r in runs]}
 
 
-def _category(scene: Scene, truth: Truth, name: str) -> tuple[str, str | None] | None:
+def category_of(scene: Scene, truth: Truth, name: str) -> tuple[str, str | None] | None:
     """(category, hand state) of a named thing, or None for what is not annotated (walls, the robot's body)."""
     states = truth.hand_states()
     if name == "robothand":
@@ -117,6 +120,64 @@ def _atoms_json(truth: Truth, visible: set[str]) -> list[dict]:
     return out
 
 
+@dataclasses.dataclass
+class SceneView:
+    """One rendered view of a random scene: the image, the sensor's depth, the camera and the truth."""
+
+    scene: Scene
+    truth: Truth
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) metres, 0 = no reading
+    camera: CameraModel
+
+    def camera_in_base(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Eye, forward and up of the camera in the robot's base frame (what the PTU's angles give a real robot)."""
+        return camera_in_base(self.scene.robot)
+
+    def annotated(self) -> list[tuple[str, str, str | None, np.ndarray, tuple[int, int, int, int]]]:
+        """(name, category, hand state, mask, box x0 y0 x1 y1 with exclusive ends) of each annotated thing in view."""
+        out = []
+        for obj in sorted(self.truth.visible()):
+            cat = category_of(self.scene, self.truth, obj)
+            if cat is None:
+                continue
+            mask = self.truth.mask(obj)
+            ys, xs = np.nonzero(mask)
+            out.append((obj, cat[0], cat[1], mask, (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1)))
+        return out
+
+
+def camera_in_base(body) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eye, forward and up of a robot body's camera in its base frame (x ahead, z up, origin on the floor)."""
+    eye, fwd, up = body.camera_pose()
+    c, s = math.cos(body.yaw), math.sin(body.yaw)
+    rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    return body.to_base(eye), rot @ fwd, rot @ up
+
+
+def sample_views(scene_seeds: Iterable[int], rng: np.random.Generator, camera: CameraModel,
+                 views_per_scene: int = VIEWS_PER_SCENE) -> Iterator[SceneView]:
+    """Views of random scenes, ``views_per_scene`` of each scene in ``scene_seeds``: random hand contents,
+    lid and door states and dropped items (from ``rng``), then random robot viewpoints. The scene is
+    closed when the next one is built or the generator is closed."""
+    scene: Scene | None = None
+    try:
+        for scene_seed in scene_seeds:
+            if scene is not None:
+                scene.close()
+            scene = build_scene(int(scene_seed))
+            truth = Truth(scene, camera, viewpoint="camera")
+            arm = SimArm(scene)
+            _shuffle_state(scene, rng)
+            for _ in range(views_per_scene):
+                _viewpoint(scene, arm, rng)
+                frame = truth.frame()
+                yield SceneView(scene, truth, frame.rgb, sensor_depth(frame.depth, camera, rng), camera)
+    finally:
+        if scene is not None:
+            scene.close()
+
+
 def write_dataset(n: int, seed: int, out: Path, width: int = 320, height: int = 240, progress: bool = True) -> Path:
     """Write ``n`` labelled images of random scenes under ``out``; returns the annotation file's path.
 
@@ -133,44 +194,25 @@ def write_dataset(n: int, seed: int, out: Path, width: int = 320, height: int = 
     rng = np.random.default_rng(seed)
     camera = CameraModel(width=width, height=height)
     images, annotations, relations = [], [], []
-    scene: Scene | None = None
-    truth: Truth | None = None
-    arm: SimArm | None = None
-    try:
-        for i in track(range(n), description="rendering lab images", disable=not progress):
-            if i % VIEWS_PER_SCENE == 0:
-                if scene is not None:
-                    scene.close()
-                scene = build_scene(int(rng.integers(2**31)))
-                truth = Truth(scene, camera, viewpoint="camera")
-                arm = SimArm(scene)
-                _shuffle_state(scene, rng)
-            _viewpoint(scene, arm, rng)
-            frame = truth.frame()
-            depth = sensor_depth(frame.depth, camera, rng)
-            name = f"{i:06d}.png"
-            cv2.imwrite(str(out / "rgb" / name), frame.rgb[:, :, ::-1])
-            cv2.imwrite(str(out / "depth" / name), np.round(depth * 1000.0).astype(np.uint16))
-            k = camera.intrinsics
-            eye, fwd, up = scene.robot.camera_pose()
-            images.append({"id": i, "file_name": f"rgb/{name}", "depth_file": f"depth/{name}", "width": width, "height": height,
-                           "scene_seed": scene.layout.seed, "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy},
-                           "camera": {"eye": eye.tolist(), "forward": fwd.tolist(), "up": up.tolist()}, "depth_scale": 0.001})
-            visible = truth.visible()
-            for obj in sorted(visible):
-                cat = _category(scene, truth, obj)
-                if cat is None:
-                    continue
-                mask = truth.mask(obj)
-                ys, xs = np.nonzero(mask)
-                x0, y0, x1, y1 = int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max())
-                annotations.append({"id": len(annotations) + 1, "image_id": i, "category_id": CATEGORY_ID[cat[0]], "name": obj,
-                                    "bbox": [x0, y0, x1 - x0 + 1, y1 - y0 + 1], "area": int(mask.sum()), "iscrowd": 0,
-                                    "segmentation": rle(mask), **({"hand_state": cat[1]} if cat[1] else {})})
-            relations.append({"image_id": i, "atoms": _atoms_json(truth, visible)})
-    finally:
-        if scene is not None:
-            scene.close()
+    scene_seeds = (int(rng.integers(2**31)) for _ in itertools.count())  # drawn as each scene is built
+    source = sample_views(scene_seeds, rng, camera)
+    views = itertools.islice(source, n)
+    for i, view in track(enumerate(views), total=n, description="rendering lab images", disable=not progress):
+        scene, truth = view.scene, view.truth
+        name = f"{i:06d}.png"
+        cv2.imwrite(str(out / "rgb" / name), view.rgb[:, :, ::-1])
+        cv2.imwrite(str(out / "depth" / name), np.round(np.nan_to_num(view.depth, nan=0.0, posinf=0.0) * 1000.0).astype(np.uint16))
+        k = camera.intrinsics
+        eye, fwd, up = scene.robot.camera_pose()
+        images.append({"id": i, "file_name": f"rgb/{name}", "depth_file": f"depth/{name}", "width": width, "height": height,
+                       "scene_seed": scene.layout.seed, "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy},
+                       "camera": {"eye": eye.tolist(), "forward": fwd.tolist(), "up": up.tolist()}, "depth_scale": 0.001})
+        for obj, cat, state, mask, (x0, y0, x1, y1) in view.annotated():
+            annotations.append({"id": len(annotations) + 1, "image_id": i, "category_id": CATEGORY_ID[cat], "name": obj,
+                                "bbox": [x0, y0, x1 - x0, y1 - y0], "area": int(mask.sum()), "iscrowd": 0,
+                                "segmentation": rle(mask), **({"hand_state": state} if state else {})})
+        relations.append({"image_id": i, "atoms": _atoms_json(truth, truth.visible())})
+    source.close()
     doc = {"info": {"description": "vexm_bt simulated lab", "seed": seed, "images": n, "format": "vexm_bt/sim/FORMAT.md"},
            "images": images, "annotations": annotations, "categories": CATEGORIES, "relations": relations}
     path = out / "annotations.json"

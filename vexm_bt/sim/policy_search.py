@@ -134,13 +134,20 @@ def support_relations(truth, names: list[str]) -> list[Relation]:
     return out
 
 
-def observation(lab, config, target_cls: str, prev_action: int | None) -> dict[str, np.ndarray]:
-    """The policy's input now: mental map, previous action and target one-hots, as SearchEnv._obs makes them."""
-    dets, names = ground_truth_detections(lab, config.min_pixels, config.show_floor)
-    cam = lab.truth.camera
-    # no detection noise: these are the oracle's boxes; SearchEnv's jitter and drops stand in for a detector's errors
-    m = render_mental_map(dets, support_relations(lab.truth, names), size=(config.map_width, config.map_height),
-                          reference=(cam.width, cam.height), depth_range=(cam.min_depth, cam.max_depth))
+def observation(lab, config, target_cls: str, prev_action: int | None,
+                map_source: Callable[[tuple[int, int]], np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """The policy's input now: mental map, previous action and target one-hots, as SearchEnv._obs makes them.
+
+    ``map_source(size)`` gives the mental map of the visual stream (vision checks); without it the map
+    is drawn from the simulator's ground-truth boxes."""
+    if map_source is not None:
+        m = map_source((config.map_width, config.map_height))
+    else:
+        dets, names = ground_truth_detections(lab, config.min_pixels, config.show_floor)
+        cam = lab.truth.camera
+        # no detection noise: these are the oracle's boxes; SearchEnv's jitter and drops stand in for a detector's errors
+        m = render_mental_map(dets, support_relations(lab.truth, names), size=(config.map_width, config.map_height),
+                              reference=(cam.width, cam.height), depth_range=(cam.min_depth, cam.max_depth))
     prev = np.zeros(len(ACTIONS), np.float32)
     if prev_action is not None:
         prev[prev_action] = 1.0
@@ -165,9 +172,11 @@ class PolicySearch(SimSearch):
     policy = POLICY_NAME
 
     def __init__(self, lab, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]], agent: SearchAgent,
-                 motion: Motion | None = None):
-        super().__init__(lab, target, budget, perceive)
+                 seen: Callable[[str], float] | None = None, motion: Motion | None = None,
+                 map_source: Callable[[tuple[int, int]], np.ndarray] | None = None):
+        super().__init__(lab, target, budget, perceive, seen)
         self.agent = agent
+        self.map_source = map_source
         self.motion = motion or Motion()
         self.state = agent.initial_state()
         self.prev_action: int | None = None
@@ -176,7 +185,7 @@ class PolicySearch(SimSearch):
         self._goal: GoalHandle | None = None
 
     def _step(self) -> str:
-        obs = observation(self.lab, self.agent.config, self.target_cls, self.prev_action)
+        obs = observation(self.lab, self.agent.config, self.target_cls, self.prev_action, self.map_source)
         action, self.state = self.agent.act(obs, self.state)
         self._execute(ACTIONS[action])
         self.prev_action = action

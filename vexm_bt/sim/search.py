@@ -1,8 +1,8 @@
 """The scripted visual search, a stand-in for the learned policy: sweep the head, then turn in place.
 
 Each poll is one egocentric step (look-left/right/up/down moves the pan-tilt, turn-left
-turns the base), followed by a render and a ground-truth check of whether the target is
-in view. The sweep covers pan -90..90 degrees at a low and a level tilt; with the camera's
+turns the base), followed by a look for the target: the visual stream's p(target) in a fresh
+view (vision checks) or the ground truth's visibility (oracle checks). The sweep covers pan -90..90 degrees at a low and a level tilt; with the camera's
 58 degree field that is all round the robot after a turn of 120 degrees, three times over.
 """
 
@@ -35,16 +35,20 @@ class SimSearch(SearchHandle):
 
     policy = "scan"
 
-    def __init__(self, lab, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]]):
+    def __init__(self, lab, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]],
+                 seen: Callable[[str], float] | None = None):
         super().__init__(target, budget)
         self.lab = lab
         self.perceive = perceive
+        self.seen = seen  # the visual stream's p(target) in the current view; None: the ground truth
 
     def _step(self) -> str:
         raise NotImplementedError
 
     def _seen(self) -> bool:
-        # ground truth: the visual stream that would answer this does not exist yet
+        if self.seen is not None:
+            self.target_probability = self.seen(self.target)
+            return self.target_probability >= 0.5
         truth = self.lab.truth
         seen = truth.pixel_counts().get(self.target, 0) >= truth.min_pixels
         self.target_probability = 1.0 if seen else 0.0
@@ -74,8 +78,9 @@ class SimSearch(SearchHandle):
 class ScanSearch(SimSearch):
     """The scripted sweep: the head through SWEEP, then a turn in place, over and over."""
 
-    def __init__(self, lab, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]]):
-        super().__init__(lab, target, budget, perceive)
+    def __init__(self, lab, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]],
+                 seen: Callable[[str], float] | None = None):
+        super().__init__(lab, target, budget, perceive, seen)
         self.script = self._script()
 
     def _script(self):

@@ -70,6 +70,11 @@ class World(abc.ABC):
     def sense(self, atoms: Sequence[Atom]) -> list[float]:
         """The probability that each atom holds, as the robot perceives it now."""
 
+    def check(self, atoms: Sequence[Atom], expected: Sequence[bool]) -> list[float]:
+        """``sense`` for a check, told which atoms the check expects to hold (a world that looks can look
+        harder for those); by default just ``sense``."""
+        return self.sense(atoms)
+
     @abc.abstractmethod
     def search(self, target: str, budget: int) -> SearchHandle:
         """Start looking for ``target``; poll the handle once per tick."""
@@ -77,6 +82,9 @@ class World(abc.ABC):
     def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
         """Every sensed atom the robot can see about these objects (used by repair)."""
         return {}
+
+    def record_to(self, folder) -> None:
+        """Where the world may write what it saw (e.g. mental maps) during a run; the default writes nothing."""
 
     def drain_faults(self) -> list[FaultRecord]:
         """The faults injected since the last call (for the run log)."""

@@ -22,14 +22,16 @@ from vexm_bt.sim.search import ScanSearch
 from vexm_bt.sim.truth import Truth
 from vexm_bt.worlds.base import SearchHandle, World
 
-CHECKS = ("oracle",)
+CHECKS = ("vision", "oracle")  # the visual stream on rendered frames, the simulator's ground truth
 SEARCHES = ("policy", "scan")  # the learned A3C-LSTM search, the scripted sweep
 
 
 class SimWorld(World):
     """The pybullet lab: the Pioneer, Jaco, PTU and Xtion acting on tools, furniture and a person.
 
-    ``checks="oracle"`` answers checks from the simulator's ground truth (1.0 or 0.0).
+    ``checks="vision"`` (the default) answers checks with the visual stream on the camera's
+    rendered frames (models from ``models_dir``, L = ``buffer`` frames per channel);
+    ``checks="oracle"`` from the simulator's ground truth (1.0 or 0.0).
     Faults follow ``faults`` (see :mod:`vexm_bt.sim.faults`), drawn from ``fault_seed``
     (the scene's seed when not given). ``search="policy"`` searches with the learned policy
     (``policy_path``, or ``models/search_policy.pt``), ``"scan"`` with the scripted sweep; left
@@ -38,14 +40,22 @@ class SimWorld(World):
 
     name = "sim"
 
-    def __init__(self, seed: int, init_atoms: Iterable[Atom] | None = None, faults: str = "", checks: str = "oracle",
+    def __init__(self, seed: int, init_atoms: Iterable[Atom] | None = None, faults: str = "", checks: str = "vision",
                  fault_seed: int | None = None, width: int | None = None, height: int | None = None,
-                 description: dict | None = None, search: str | None = None, policy_path: str | Path | None = None):
+                 description: dict | None = None, search: str | None = None, policy_path: str | Path | None = None,
+                 models_dir: str | Path | None = None, buffer: int = 3):
         super().__init__()
         if checks not in CHECKS:
             raise VexmError(f"unknown checks '{checks}' for the sim world",
-                            fix=f"use one of {', '.join(CHECKS)} (the visual stream does not answer sim checks yet)")
+                            fix=f"use one of {', '.join(CHECKS)}")
+        if buffer < 1:
+            raise VexmError(f"the frame buffer needs at least one frame, got {buffer}", fix="e.g. --buffer 3")
         self.agent = self._search_agent(search, policy_path, seed)  # before building: a bad model file costs no scene
+        vision = None
+        if checks == "vision":
+            from vexm_bt.vision.stream import VisualStream
+
+            vision = VisualStream(Path(models_dir) if models_dir else None, buffer=buffer)
         self.injector = FaultInjector(faults, seed if fault_seed is None else fault_seed)
         self.scene = build_scene(seed, init_atoms, description)
         camera = CameraModel.from_config(self.scene.layout.robot_config.get("camera"), width, height)
@@ -54,6 +64,11 @@ class SimWorld(World):
         rng = np.random.default_rng((seed if fault_seed is None else fault_seed) + 1)
         self.lab = Lab(self.scene, self.truth, self.rig, rng, self.faults_append)
         self.checks = checks
+        self.vision = None
+        if vision is not None:
+            from vexm_bt.sim.vision_checks import VisionChecks
+
+            self.vision = VisionChecks(self.lab, vision)
         self._initial = self.truth.state()
 
     @staticmethod
@@ -85,25 +100,48 @@ class SimWorld(World):
     # ------------------------------------------------------------ acting
     def start(self, step: Step) -> GoalHandle:
         fault = self.injector.draw(step.action, step.args)
+        if self.vision is not None:
+            self.vision.new_state()
         return start_action(self.lab, step.name, step.action, step.args, fault)
 
     def search(self, target: str, budget: int) -> SearchHandle:
+        seen = self.vision.target_probability if self.vision is not None else None
         if self.agent is not None:
             from vexm_bt.sim.policy_search import PolicySearch
 
-            return PolicySearch(self.lab, target, budget, self.perceive_about, self.agent)
-        return ScanSearch(self.lab, target, budget, self.perceive_about)
+            maps = self.vision.policy_map if self.vision is not None else None
+            return PolicySearch(self.lab, target, budget, self.perceive_about, self.agent, seen, map_source=maps)
+        return ScanSearch(self.lab, target, budget, self.perceive_about, seen)
 
     # ------------------------------------------------------------ looking
-    def sense(self, atoms: Sequence[Atom]) -> list[float]:
-        out = [1.0 if self.truth.holds(a) else 0.0 for a in atoms]
-        if any(a.predicate == "found" and a.args[-1:] == ("person",) for a in atoms) and self.truth.holds(Atom("found", ("robot", "person"))):
+    def check(self, atoms: Sequence[Atom], expected: Sequence[bool]) -> list[float]:
+        return self.sense(atoms, expected)
+
+    def sense(self, atoms: Sequence[Atom], expected: Sequence[bool] | None = None) -> list[float]:
+        found_person = Atom("found", ("robot", "person"))
+        if self.vision is not None:
+            out = self.vision.sense(atoms, expected)
+            person_seen = any(a == found_person and p >= 0.5 for a, p in zip(atoms, out))
+        else:
+            out = [1.0 if self.truth.holds(a) else 0.0 for a in atoms]
+            person_seen = found_person in atoms and self.truth.holds(found_person)
+        if person_seen:
             self.lab.see_person()
         return out
 
     def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
-        """The sensed atoms about ``names`` that hold in the ground truth, each with probability 1."""
+        """What the robot sees about ``names``: the stream's probabilities (vision) or the true atoms with 1 (oracle)."""
+        if self.vision is not None:
+            return self.vision.perceive_about(names)
         return {a: 1.0 for a in self.truth.atoms(about=names)}
+
+    def record_to(self, folder) -> None:
+        if self.vision is not None and folder is not None:
+            self.vision.map_dir = Path(folder) / "mental_maps"
+
+    def last_channel(self):
+        """The channel of the last vision check (None with oracle checks or before any)."""
+        return self.vision.last if self.vision is not None else None
 
     def initial_atoms(self) -> set[Atom]:
         """The atoms (sensed and bookkeeping) that held when the scene was built."""

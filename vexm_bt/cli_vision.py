@@ -1,0 +1,147 @@
+"""The visual stream's commands: vexm train detector|hands|dpm|relations, vexm eval detector|relations, vexm bench vision."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+
+from vexm_bt.errors import VexmError
+
+TRAIN_COMMANDS = ("detector", "hands", "dpm", "relations")
+EVAL_COMMANDS = ("detector", "relations")
+EXIT_OK = 0
+
+
+def add_train_parsers(train) -> None:
+    for name, what in (("detector", "the objects detector (backbone and heads) from scratch"),
+                       ("hands", "the hands detector's heads on the objects detector's frozen backbone")):
+        q = train.add_parser(name, help=f"train {what} on simulator images")
+        q.add_argument("--data", action="append", required=True, metavar="DIR",
+                       help="a dataset written by vexm sim dataset (repeat for several)")
+        q.add_argument("--val-data", metavar="DIR", help="a held-out dataset: its mAP@0.5 goes into the manifest")
+        q.add_argument("--iterations", type=int, default=6000 if name == "detector" else 3000)
+        q.add_argument("--batch-size", type=int, default=4)
+        q.add_argument("--lr", type=float, default=2e-3)
+        q.add_argument("--seed", type=int, default=0)
+        q.add_argument("--out", default="models", help="folder of the weights and manifests")
+        q.add_argument("--no-progress", action="store_true", help="no progress bar (the default when not on a terminal)")
+    q = train.add_parser("dpm", help="fit the per-class Dirichlet process mixtures of the segmentation (eq. 2)")
+    q.add_argument("--data", required=True, metavar="DIR", help="a dataset written by vexm sim dataset")
+    q.add_argument("--boxes-per-class", type=int, default=100)
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", default="models")
+    q = train.add_parser("relations", help="train the relation model (networks and ARD-NMF priors) on perceived scenes")
+    q.add_argument("--scenes", default=None, metavar="A:B", help="scene seeds (default: 400 from the reserved training range)")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", default="models")
+
+
+def add_eval_parsers(ev) -> None:
+    for name, what in (("detector", "mAP@0.5 of both detectors"), ("relations", "relation accuracy (the paper's Table III)")):
+        q = ev.add_parser(name, help=f"{what} on scenes from seeds A..B-1, against the simulator's ground truth")
+        q.add_argument("--seeds", required=True, metavar="A:B")
+        q.add_argument("--models", default=None, metavar="DIR", help="folder of the models (default models/)")
+        q.add_argument("--json", action="store_true", help="print one JSON object on one line")
+
+
+def add_bench_parser(sub) -> None:
+    p = sub.add_parser("bench", help="time a part of the system")
+    bench = p.add_subparsers(dest="bench_command", required=True, parser_class=type(p))
+    q = bench.add_parser("vision", help="per-frame latency of the visual stream at 320 x 240 and of its parts")
+    q.add_argument("--frames", type=int, default=40)
+    q.add_argument("--seed", type=int, default=20_000_000, help="first scene seed of the frames")
+    q.add_argument("--models", default=None, metavar="DIR")
+    q.add_argument("--json", action="store_true")
+
+
+def _folder(path: str) -> Path:
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise VexmError("--out exists and is not a folder", source=str(out), fix="give a folder path")
+    return out
+
+
+def _progress(args) -> bool:
+    return not getattr(args, "no_progress", False) and sys.stderr.isatty()
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    command = "vexm " + shlex.join(args.argv)
+    out = _folder(args.out)
+    if args.train_command in ("detector", "hands"):
+        if args.iterations < 1 or args.batch_size < 1 or args.lr <= 0:
+            raise VexmError("--iterations and --batch-size must be at least 1 and --lr positive", fix="e.g. --iterations 6000")
+        from vexm_bt.vision.train_detector import DetectorTrainConfig, train_detector
+
+        kind = "objects" if args.train_command == "detector" else "hands"
+        cfg = DetectorTrainConfig(kind=kind, data=[str(d) for d in args.data], val_data=args.val_data, iterations=args.iterations,
+                                  batch_size=args.batch_size, lr=args.lr, seed=args.seed)
+        manifest = train_detector(cfg, out, command=command, progress=_progress(args))
+        print(json.dumps({"file": manifest["file"], "metrics": manifest["metrics"]}), flush=True)
+    elif args.train_command == "dpm":
+        if args.boxes_per_class < 5:
+            raise VexmError(f"--boxes-per-class must be at least 5, got {args.boxes_per_class}", fix="e.g. --boxes-per-class 100")
+        from vexm_bt.vision.train_dpm import train_dpm
+
+        manifest = train_dpm(Path(args.data), out, args.boxes_per_class, args.seed, command, progress=_progress(args))
+        print(json.dumps({"file": manifest["file"], "classes": manifest["classes"]}), flush=True)
+    else:
+        from vexm_bt.cli import parse_seed_range
+        from vexm_bt.vision.relation_training import TRAIN_SCENES_START, train_relations
+        from vexm_bt.vision.stream import VisualStream
+
+        lo, hi = parse_seed_range(args.scenes) if args.scenes else (TRAIN_SCENES_START, TRAIN_SCENES_START + 400)
+        stream = VisualStream(out, buffer=1, with_relations=False)
+        manifest = train_relations(range(lo, hi), out, stream, args.seed, command, progress=_progress(args))
+        print(json.dumps({"file": manifest["file"], "views": manifest["views"], "nmf_rank": manifest["nmf_rank"]}), flush=True)
+    return EXIT_OK
+
+
+def format_relation_table(result: dict) -> str:
+    """The paper's Table III: one row per relation, then the average."""
+    rows = [f"{'Relation':<10} {'Accuracy':>8} {'atoms':>7} {'TPR':>6} {'TNR':>6}"]
+    for name, acc in result["relations"].items():
+        d = result["detail"][name]
+        tpr = f"{d['tpr']:.2f}" if d["tpr"] is not None else "-"
+        tnr = f"{d['tnr']:.2f}" if d["tnr"] is not None else "-"
+        rows.append(f"{name:<10} {acc * 100:7.1f}% {d['n']:7d} {tpr:>6} {tnr:>6}")
+    rows.append(f"{'Average':<10} {result['average'] * 100:7.1f}% {result['n']:7d}")
+    return "\n".join(rows)
+
+
+def cmd_eval(args: argparse.Namespace, lo: int, hi: int) -> int:
+    from vexm_bt.vision.relation_training import evaluate_detectors, evaluate_relations
+    from vexm_bt.vision.stream import VisualStream
+
+    stream = VisualStream(args.models, buffer=1, with_relations=args.eval_command == "relations")
+    progress = sys.stderr.isatty()
+    if args.eval_command == "relations":
+        result = evaluate_relations(range(lo, hi), stream, progress)
+        if args.json:
+            print(json.dumps({k: result[k] for k in ("relations", "average", "n")}))
+        else:
+            print(f"relation accuracy on {hi - lo} scenes (seeds {lo}:{hi}), {result['n']} atoms")
+            print(format_relation_table(result))
+    else:
+        result = evaluate_detectors(range(lo, hi), stream, progress)
+        if args.json:
+            print(json.dumps(result))
+        else:
+            for kind in ("objects", "hands"):
+                print(f"{kind}: mAP@0.5 {result[kind]['mAP50']:.3f}")
+                for cls, ap in result[kind]["per_class"].items():
+                    print(f"  {cls:<18} {ap:.3f}")
+    return EXIT_OK
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    if args.frames < 1:
+        raise VexmError(f"--frames must be at least 1, got {args.frames}", fix="e.g. --frames 40")
+    from vexm_bt.vision.bench import bench_vision, format_bench
+
+    result = bench_vision(args.frames, args.seed, args.models)
+    print(json.dumps(result) if args.json else format_bench(result))
+    return EXIT_OK

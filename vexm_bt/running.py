@@ -1,0 +1,148 @@
+"""One run of a tree in a world, as a function: what ``vexm run`` does, reusable by experiments.
+
+``run_task(args)`` takes the parsed ``vexm run`` options (an argparse namespace), runs the tree
+until it succeeds or fails, writes the run folder and returns the summary dict. ``vexm run``
+only chooses the view and prints; ``vexm experiment`` calls it once per episode.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from vexm_bt.errors import VexmError
+
+VIEWS = ("live", "plain", "none")
+
+
+def load_for_run(args):
+    from vexm_bt.trees import load_tree, parse_params, tree_for_problem
+
+    if args.tree and (args.domain or args.problem):
+        raise VexmError("give either a tree file or --domain and --problem, not both", fix="drop one")
+    if args.tree:
+        return load_tree(args.tree, parse_params(args.param), planner=args.planner, timeout=args.plan_timeout)
+    if not (args.domain and args.problem):
+        raise VexmError("nothing to run", fix="give a tree file, or --domain D --problem P")
+    if args.param:
+        raise VexmError("--param applies to tree files only", fix="drop --param or give a tree file")
+    return tree_for_problem(args.domain, args.problem, planner=args.planner, timeout=args.plan_timeout)
+
+
+def make_world(args, loaded):
+    if args.world == "symbolic":
+        from vexm_bt.worlds.symbolic import SymbolicWorld
+
+        if args.checks or args.buffer is not None or args.models:
+            raise VexmError("--checks, --buffer and --models apply to --world sim only", fix="drop them, or run with --world sim")
+        if args.search or args.policy:
+            raise VexmError("--search and --policy apply to --world sim only", fix="drop them, or run with --world sim")
+        return SymbolicWorld(loaded.session, args.faults, seed=args.seed)
+    from vexm_bt.worlds.sim import SimWorld  # pybullet loads only when the sim is chosen
+
+    if args.policy and args.search == "scan":
+        raise VexmError("--policy applies to --search policy only", fix="drop --policy, or use --search policy")
+    if args.checks == "oracle" and (args.buffer is not None or args.models):
+        raise VexmError("--buffer and --models apply to --checks vision only", fix="drop them, or check with vision")
+    return SimWorld(
+        seed=args.seed, init_atoms=set(loaded.session.initial_state), faults=args.faults, checks=args.checks or "vision",
+        search=args.search, policy_path=args.policy, models_dir=args.models, buffer=3 if args.buffer is None else args.buffer,
+    )
+
+
+def run_task(args, *, view: str = "none", world_hook: Callable[[Any], None] | None = None,
+             start_fields: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Run ``args.tree`` (or the PDDL pair) once; the summary, also written to the run folder.
+
+    ``view``: "live" (the rich view on stdout), "plain" (one line per event on stdout) or "none".
+    ``world_hook(world)`` runs after the world is built, before anything acts (an experiment arms
+    its faults there); ``start_fields`` go into the ``run_start`` event.
+    """
+    from vexm_bt.bt.plan_node import reset_plan_ids
+    from vexm_bt.executive import Executive
+    from vexm_bt.runlog import RunLog
+    from vexm_bt.runtime import Budgets, Runtime
+
+    if view not in VIEWS:
+        raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
+    if args.retries < 0 or args.search_steps < 1 or args.max_ticks < 1 or args.rate < 0:
+        raise VexmError("--retries, --search-steps, --max-ticks and --rate must be positive", fix="e.g. --retries 10")
+    reset_plan_ids()
+    loaded = load_for_run(args)
+    world = make_world(args, loaded)
+    if world_hook is not None:
+        world_hook(world)
+    folder = Path(args.log) if args.log else Path("runs") / f"{loaded.name}-{time.strftime('%Y%m%d-%H%M%S')}-s{args.seed}"
+    log = RunLog(folder)
+    world.record_to(folder)
+    runtime = Runtime(loaded.session, world, log, Budgets(search_steps=args.search_steps, retries=args.retries))
+    log.event("run_start", tree=str(loaded.source), params=loaded.params, world=world.name, faults=args.faults, seed=args.seed,
+              **(start_fields or {}))
+    log_plans(log, loaded.root)
+    executive = Executive(loaded.root, runtime, rate_hz=args.rate, max_ticks=args.max_ticks)
+    executive.setup()
+    try:
+        if view == "live":
+            from vexm_bt.view import LiveView
+
+            with LiveView(f"vexm run {loaded.name} ({world.name})") as live:
+                executive.on_tick = live.update
+                result = executive.run()
+        else:
+            if view == "plain":
+                from vexm_bt.view import PlainView
+
+                PlainView(log, sys.stdout)
+            result = executive.run()
+    finally:
+        world.close()
+    summary = summarise(result, runtime, loaded, args, folder)
+    log.write_summary(summary)
+    log.close()
+    return summary
+
+
+def log_plans(log, root) -> None:
+    from vexm_bt.bt.plan_node import PlanNode
+
+    for node in root.iterate():
+        if isinstance(node, PlanNode):
+            log.event(
+                "plan",
+                plan=node.plan_id,
+                goal=[str(g) for g in node.goal],
+                planner=node.plan.planner,
+                plan_s=round(node.plan.plan_s, 4),
+                steps=[s.name for s in node.plan.steps],
+                kinds=[s.kind.value for s in node.plan.steps],
+                primals=[s.primal for s in node.plan.steps],
+            )
+
+
+def summarise(result, runtime, loaded, args, folder) -> dict:
+    stats, faults = runtime.stats, runtime.faults
+    return {
+        "success": result.success,
+        "status": result.status,
+        "actions_executed": stats["actions_executed"],
+        "checks": stats["checks"],
+        "failures_detected": stats["failures_detected"],
+        "searches": stats["searches"],
+        "replans": stats["replans"],
+        "ticks": result.ticks,
+        "wall_s": round(result.wall_s, 3),
+        "faults_injected": len(faults),
+        "faults_detected": sum(f["detected"] for f in faults),
+        "faults_recovered": sum(f["recovered"] for f in faults),
+        "faults_without_effect": stats["faults_without_effect"],
+        "false_alarms": stats["false_alarms"],
+        "faults": faults,
+        "tree": str(loaded.source),
+        "params": loaded.params,
+        "world": runtime.world.name,
+        "seed": args.seed,
+        "log": str(folder),
+    }

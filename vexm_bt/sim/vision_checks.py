@@ -1,0 +1,165 @@
+"""Checks answered by the visual stream on the simulated Xtion's frames (``--checks vision``).
+
+Each check opens a channel (vexm_bt/vision/stream.py): the camera's frames of the current
+execution state fill the buffer (up to L; an action or a search step starts a new state),
+the stream gives every atom of the check its probability. The robot looks at what it checks:
+the actions already point the head at their landmark or item, so the check is read in the
+current view first; the atoms that do not hold there are read again, each group in a view of what
+it is about: the robot's own hand (where the arm's forward kinematics puts it), a landmark (where
+the map has it) or the person (where they were last seen); then the head turns back.
+Nothing here reads the simulator's ground truth (the look points come from the robot's map).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from vexm_bt.atoms import Atom
+from vexm_bt.sim.dataset import camera_in_base
+from vexm_bt.vision.geometry import CameraPose
+from vexm_bt.vision.perception import mental_map
+from vexm_bt.vision.relations import candidate_atoms
+from vexm_bt.vision.stream import Channel, VisualStream
+
+MAX_MAPS = 400  # per run: a long run with many failures still writes a bounded folder
+
+
+AIM_TOLERANCE = 0.05  # rad: a head this close to the focus already looks at it
+LANDMARKS = ("table", "shelf", "chair", "toolbox", "door", "tvmonitor", "floor", "person")
+
+
+def about_own_hand(atoms: Sequence[Atom]) -> bool:
+    return any("robothand" in a.args or (a.predicate in ("holding", "free") and a.args[0] == "robot") for a in atoms)
+
+
+def focus_of(atoms: Sequence[Atom]) -> str | None:
+    """What a check is about, to look at: the robot's own hand, else the first landmark it names (the person
+    for the person's hand)."""
+    if about_own_hand(atoms):
+        return "robothand"
+    for atom in atoms:
+        for name in reversed(atom.args):
+            name = "person" if name == "hand" else name
+            if name in LANDMARKS:
+                return name
+    return None
+
+
+class VisionChecks:
+    """The stream over a sim lab's camera."""
+
+    def __init__(self, lab, stream: VisualStream):
+        self.lab = lab
+        self.stream = stream
+        self.last: Channel | None = None
+        self.map_dir: Path | None = None  # where mental maps go (the run folder's mental_maps/), None: nowhere
+        self.maps_written = 0
+
+    def _write_map(self, tag: str) -> None:
+        """A mental map of the last channel: written for failing checks and search steps, the moments worth seeing."""
+        if self.map_dir is None or self.last is None or self.maps_written >= MAX_MAPS:
+            return
+        import cv2
+
+        self.map_dir.mkdir(parents=True, exist_ok=True)
+        image = mental_map(self.last.perception, self.last.V)
+        name = f"{self.maps_written:04d}-{tag}.png"
+        cv2.imwrite(str(self.map_dir / name), image[:, :, ::-1])
+        self.maps_written += 1
+
+    def new_state(self) -> None:
+        self.stream.reset()
+
+    def _pose(self) -> CameraPose:
+        k = self.lab.rig.camera.model.intrinsics
+        eye, fwd, up = camera_in_base(self.lab.scene.robot)
+        return CameraPose(k.fx, k.fy, k.cx, k.cy, eye, fwd, up)
+
+    def _capture(self, frames: int) -> None:
+        pose = self._pose()
+        for _ in range(frames):
+            shot = self.lab.rig.camera.read()
+            self.stream.push(shot.rgb, shot.depth, pose)
+
+    def _fill(self) -> None:
+        # a new frame every time, and enough to fill the buffer when the state (or the view) is new
+        pose = self._pose()
+        same_view = self.stream.pose is not None and np.allclose(self.stream.pose.eye, pose.eye, atol=1e-3) and \
+            np.allclose(self.stream.pose.forward, pose.forward, atol=1e-3)
+        self._capture(max(1, self.stream.buffer - (len(self.stream.frames) if same_view else 0)))
+
+    def _aim(self, focus: str) -> bool:
+        """Point the head at ``focus`` (the own hand by kinematics, a landmark by the map, the person where last
+        seen); False when the robot does not know where that is or the head already points there."""
+        body = self.lab.scene.robot
+        point = body.tcp() if focus == "robothand" else self.lab.look_point(focus)
+        if point is None:
+            return False
+        lim = self.lab.rig.head.limits
+        pan, tilt = body.head_angles_to(point)
+        pan, tilt = float(np.clip(pan, lim.pan_min, lim.pan_max)), float(np.clip(tilt, lim.tilt_min, lim.tilt_max))
+        old_pan, old_tilt = body.head()
+        if abs(pan - old_pan) < AIM_TOLERANCE and abs(tilt - old_tilt) < AIM_TOLERANCE:
+            return False
+        body.set_head(pan, tilt)
+        self.lab.scene.sync()
+        return True
+
+    def channel(self, atoms: Sequence[Atom], expected: Sequence[bool] | None = None) -> Channel:
+        """Read the check in the current view; the atoms expected to hold (all, when not told) that do not
+        hold there are read again, each group in a view of what they are about (the own hand, a landmark,
+        the person), then the head turns back. What is expected absent and not in view counts as absent."""
+        self._fill()
+        first = self.stream.open_channel(atoms)
+        values = dict(first.V)
+        groups: dict[str, list[Atom]] = {}
+        for k, atom in enumerate(atoms):
+            focus = focus_of([atom])
+            wanted = expected is None or expected[k]
+            if focus is not None and wanted and values.get(atom, 0.0) < 0.5:
+                groups.setdefault(focus, []).append(atom)
+        body = self.lab.scene.robot
+        saved = body.head()
+        try:
+            for focus, group in groups.items():
+                if self._aim(focus):
+                    self._fill()
+                    values.update(self.stream.open_channel(group).V)
+                    body.set_head(*saved)
+                    self.lab.scene.sync()
+        finally:
+            body.set_head(*saved)
+            self.lab.scene.sync()
+        self.last = Channel(tuple(atoms), first.F, values, first.perception, first.timings_ms)
+        return self.last
+
+    def sense(self, atoms: Sequence[Atom], expected: Sequence[bool] | None = None) -> list[float]:
+        values = self.channel(atoms, expected).V
+        out = [values.get(a, 0.0) for a in atoms]
+        if any(p < 0.5 for p in out):
+            self._write_map("check")
+        return out
+
+    def target_probability(self, target: str) -> float:
+        """p(target | phi) in a fresh view (a search step moved the camera)."""
+        atom = Atom("found", ("robot", target))
+        p = self.channel([atom]).V.get(atom, 0.0)
+        self._write_map(f"search-{target}")
+        return p
+
+    def policy_map(self, size: tuple[int, int]) -> np.ndarray:
+        """The search policy's observation: the mental map of a fresh view, with the support relations seen."""
+        self._fill()
+        perception = self.stream.perceive()
+        atoms = [a for a in candidate_atoms(perception.objects, perception.objects) if a.predicate in ("on", "inside")]
+        return mental_map(perception, self.stream.relations.probabilities(atoms, perception), size=size)
+
+    def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
+        """The probability of every sensed atom about ``names`` over the objects in view."""
+        self._fill()
+        perception = self.stream.perceive()
+        atoms = candidate_atoms(names, perception.objects)
+        return self.stream.relations.probabilities(atoms, perception)

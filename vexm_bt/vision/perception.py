@@ -1,0 +1,103 @@
+"""From a buffer of frames to perceived objects: stable boxes, their segmentation and their 3-D points.
+
+The detectors' class names become the language's objects here: the hands model's
+``robothand_empty`` / ``robothand_holding`` are one object ``robothand`` whose holding
+probability is the share of the holding class in the two classes' stable probabilities when
+their boxes are the same hand (the person's ``hand`` alike; a holding hand seen apart from an
+empty one is the person's hand that holds, the other being their left hand); ``distractor`` boxes are drawn in mental maps but take part in no relation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from vexm_bt.vision.detect import FrameDetections, StableBox, box_iou, stable_boxes
+from vexm_bt.vision.geometry import CameraPose, ObjectGeometry, object_geometry
+from vexm_bt.vision.segment import Segment, Segmenter, saliency
+
+HANDS = {"robothand": ("robothand_empty", "robothand_holding"), "hand": ("hand_empty", "hand_holding")}
+IGNORED = ("distractor",)
+
+
+@dataclasses.dataclass
+class PerceivedObject:
+    name: str
+    prob: float  # p(ob | phi), eq. 1
+    box: tuple[float, float, float, float]
+    segment: Segment
+    geometry: ObjectGeometry
+    holding: float | None = None  # hands only: probability that the hand holds something
+
+
+@dataclasses.dataclass
+class Perception:
+    """What one channel's buffer shows: the objects by name, the camera pose and the image size."""
+
+    objects: dict[str, PerceivedObject]
+    pose: CameraPose
+    image_size: tuple[int, int]
+    pair_cache: dict = dataclasses.field(default_factory=dict)  # (a, b) -> pair features: four relations read each pair
+
+    def prob(self, name: str) -> float:
+        if name == "robot":
+            return 1.0  # the viewer
+        obj = self.objects.get(name)
+        return obj.prob if obj is not None else 0.0
+
+
+def merge_hands(stable: Sequence[StableBox]) -> list[tuple[str, StableBox, float | None]]:
+    """(object name, stable box, holding probability or None) for each object; the two classes of a hand become one."""
+    by_cls = {s.cls: s for s in stable}
+    out = [(s.cls, s, None) for s in stable if s.cls not in IGNORED and not any(s.cls in pair for pair in HANDS.values())]
+    for hand, (empty_cls, holding_cls) in HANDS.items():
+        empty, holding = by_cls.get(empty_cls), by_cls.get(holding_cls)
+        if empty is None and holding is None:
+            continue
+        pe, ph = (empty.prob if empty else 0.0), (holding.prob if holding else 0.0)
+        if empty is not None and holding is not None and box_iou(empty.box, holding.box) >= 0.3:
+            # the two classes on one hand: one object, its probability adds up, the state is their share
+            best = holding if ph > pe else empty
+            out.append((hand, dataclasses.replace(best, prob=min(pe + ph, 1.0)), ph / (pe + ph)))
+        elif holding is not None and ph >= 0.5:
+            # a holding hand elsewhere than an empty one: the person's other hand is the empty one
+            out.append((hand, holding, 1.0))
+        else:
+            best = empty or holding
+            out.append((hand, best, ph / (pe + ph)))
+    return out
+
+
+def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], depths: Sequence[np.ndarray], pose: CameraPose,
+             segmenter: Segmenter) -> Perception:
+    """Stable boxes over the buffer, each segmented (eq. 2) in the frame it came from and back-projected."""
+    stable = stable_boxes(frames)
+    h, w = depths[0].shape
+    saliencies: dict[int, np.ndarray] = {}
+    objects = {}
+    for name, sb, holding in merge_hands(stable):
+        f = sb.frame
+        if f not in saliencies:
+            saliencies[f] = saliency(frames[f].features, (w, h))
+        seg_cls = name if holding is None else HANDS[name][holding > 0.5]
+        seg = segmenter.segment(seg_cls, sb.box, rgbs[f], depths[f], saliencies[f])
+        geom = object_geometry(sb.box, seg.us, seg.vs, seg.depth, pose)
+        objects[name] = PerceivedObject(name, sb.prob, sb.box, seg, geom, holding)
+    return Perception(objects, pose, (w, h))
+
+
+def mental_map(perception: Perception, values: dict | None = None, size: tuple[int, int] = (160, 120)) -> np.ndarray:
+    """The mental map of a perception (paper Sec. V): stable boxes in class colours with their segmented
+    depth, and a link for each binary relation in ``values`` (atom -> probability) that holds (p >= 0.5)."""
+    from vexm_bt.vision.mental_map import Detection, Relation, render_mental_map
+
+    names = list(perception.objects)
+    dets = [Detection(n, o.box, o.prob, o.segment.depth_patch) for n, o in perception.objects.items()]
+    links = []
+    for atom, p in (values or {}).items():
+        a, b = atom.args[0], atom.args[-1]
+        if p >= 0.5 and len(atom.args) == 2 and a in names and b in names and a != b:
+            links.append(Relation(atom.predicate, names.index(a), names.index(b)))
+    return render_mental_map(dets, links, size=size, reference=perception.image_size)

@@ -1,0 +1,92 @@
+"""The visual stream and its channel C_t = (u, F, V) (paper Sec. IV).
+
+A channel is opened for each execution state: ``u`` are the atoms expected to hold (the check's
+H or K), ``F`` the buffer of the last L frames taken in that state, ``V`` what the models made
+of them (the perceived objects and the probability of each atom in ``u``). ``VisualStream``
+holds the models (both detectors on one backbone, the DPM segmenter, the relation model) and
+runs a frame through them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections import deque
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from vexm_bt.atoms import Atom
+from vexm_bt.vision import model_files
+from vexm_bt.vision.detect import Detectors, FrameDetections
+from vexm_bt.vision.geometry import CameraPose
+from vexm_bt.vision.perception import Perception, perceive
+from vexm_bt.vision.relations import FILE as RELATIONS_FILE
+from vexm_bt.vision.relations import RelationModel
+from vexm_bt.vision.segment import FILE as DPM_FILE
+from vexm_bt.vision.segment import Segmenter
+
+DEFAULT_BUFFER = 3
+
+
+@dataclasses.dataclass
+class Channel:
+    """C_t = (u, F, V): expected atoms, the frame buffer (detections with their RGB and depth) and the results."""
+
+    u: tuple[Atom, ...]
+    F: list[tuple[FrameDetections, np.ndarray, np.ndarray]]
+    V: dict[Atom, float]
+    perception: Perception | None = None
+    timings_ms: dict[str, float] = dataclasses.field(default_factory=dict)
+
+
+class VisualStream:
+    """The models of the visual stream, loaded from ``models_dir``; ``buffer`` is L, the frames per channel."""
+
+    def __init__(self, models_dir: Path | None = None, buffer: int = DEFAULT_BUFFER, threads: int | None = 2,
+                 with_relations: bool = True):
+        if buffer < 1:
+            raise ValueError("the frame buffer needs at least one frame")
+        folder = Path(models_dir or model_files.MODELS_DIR)
+        self.detectors = Detectors(folder, threads=threads)
+        self.segmenter = Segmenter.load(folder / DPM_FILE)
+        # the relation model is trained on this stream's perceptions, so training builds the stream without it
+        self.relations = RelationModel.load(folder / RELATIONS_FILE) if with_relations else None
+        self.buffer = buffer
+        self.frames: deque = deque(maxlen=buffer)
+        self.pose: CameraPose | None = None
+
+    def reset(self) -> None:
+        """A new execution state: the old frames no longer show the world."""
+        self.frames.clear()
+
+    def push(self, rgb: np.ndarray, depth: np.ndarray, pose: CameraPose) -> FrameDetections:
+        """Run a frame through the detectors and keep it in the buffer (the oldest drops out)."""
+        det = self.detectors.detect(rgb)
+        if self.pose is not None and not _same_pose(self.pose, pose):
+            self.frames.clear()  # the camera moved: frames from the other view do not stack
+        self.pose = pose
+        self.frames.append((det, rgb, np.nan_to_num(np.asarray(depth, dtype=np.float64), nan=0.0, posinf=0.0)))
+        return det
+
+    def perceive(self) -> Perception:
+        if not self.frames:
+            raise RuntimeError("the stream has no frame: push one first")
+        dets, rgbs, depths = zip(*self.frames)
+        return perceive(dets, rgbs, depths, self.pose, self.segmenter)
+
+    def open_channel(self, u: Iterable[Atom]) -> Channel:
+        """V for the atoms ``u`` from the frames in the buffer."""
+        t0 = time.perf_counter()
+        perception = self.perceive()
+        t1 = time.perf_counter()
+        u = tuple(u)
+        values = self.relations.probabilities(u, perception)
+        t2 = time.perf_counter()
+        return Channel(u, list(self.frames), values, perception,
+                       {"segment_ms": (t1 - t0) * 1000, "relations_ms": (t2 - t1) * 1000})
+
+
+def _same_pose(a: CameraPose, b: CameraPose, tol: float = 1e-3) -> bool:
+    return bool(np.allclose(a.eye, b.eye, atol=tol) and np.allclose(a.forward, b.forward, atol=tol))
