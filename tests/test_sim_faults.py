@@ -45,7 +45,7 @@ CASES = {
 @pytest.mark.parametrize("kind", sorted(CASES))
 def test_each_fault_fires_changes_the_truth_and_is_recorded(kind):
     steps, hit, changes = CASES[kind]
-    world = SimWorld(4, init_of("bring-cup-table"), faults=f"{kind}:1.0")
+    world = SimWorld(4, init_of("bring-cup-table"), faults=f"{kind}:1.0", checks="oracle")
     try:
         for s in steps:
             assert run(world, *s) is GoalStatus.SUCCEEDED, s
@@ -75,7 +75,7 @@ def test_faults_are_seeded_and_only_hit_their_actions():
 
 
 def test_no_faults_without_a_spec():
-    world = SimWorld(4, init_of("bring-cup-table"))
+    world = SimWorld(4, init_of("bring-cup-table"), checks="oracle")
     try:
         for s in GRASP_CUP:
             assert run(world, *s) is GoalStatus.SUCCEEDED
@@ -92,7 +92,7 @@ def test_bad_fault_spec_names_the_part_and_the_kinds(spec, bad):
     text = str(err.value)
     assert bad in text and all(k in text for k in ("grasp_slip", "place_miss", "base_short", "base_turned", "person_moved"))
     with pytest.raises(VexmError, match="person_moved"):
-        SimWorld(0, faults="teleport:1")  # the kinds are listed, and nothing is built first
+        SimWorld(0, faults="teleport:1", checks="oracle")  # the kinds are listed, and nothing is built first
 
 
 def test_bad_checks_are_refused():
