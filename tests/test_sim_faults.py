@@ -98,3 +98,110 @@ def test_bad_fault_spec_names_the_part_and_the_kinds(spec, bad):
 def test_bad_checks_are_refused():
     with pytest.raises(VexmError, match="oracle"):
         SimWorld(0, checks="crystal-ball")
+
+
+# ------------------------------------------------------------------ recovering a dropped thing
+
+
+def run_step(world: SimWorld, action: str, *args: str, fault: str | None = None) -> tuple[GoalStatus, str]:
+    """One step, with a fault of our choosing (the world's injector draws none: it has no spec)."""
+    from vexm_bt.sim.actions import start_action
+
+    handle = start_action(world.lab, f"{action}({', '.join(args)})", action, args, fault)
+    for _ in range(400):
+        if handle.poll() is not GoalStatus.RUNNING:
+            break
+    return handle.status, handle.reason
+
+
+def floor_is_close_for(world: SimWorld, item: str) -> bool:
+    """closeto(robot, floor) holds, and because of the item on the floor (not because no landmark is near)."""
+    from vexm_bt.sim.truth import FLOOR_REACH
+
+    scene, truth = world.scene, world.truth
+    near = scene.footprint(item).distance(scene.robot.x, scene.robot.y) <= FLOOR_REACH
+    return truth.holds(Atom("on", (item, "floor"))) and truth.holds(Atom("closeto", (R, "floor"))) and near
+
+
+SPANNER_TO_TABLE = [("approach", R, "door", "toolbox"), ("open", R, H, "toolbox"), ("approach", R, "toolbox", "table"),
+                    ("look-down", R, "spanner", "table")]
+SPANNER_DROPS = {
+    # fault: (seed, steps before the faulted one, the faulted step); each drop needs the grasp to step closer
+    "grasp_slip": (5, SPANNER_TO_TABLE, ("grasp", R, H, "spanner", "table")),
+    "place_miss": (3, [*SPANNER_TO_TABLE, ("grasp", R, H, "spanner", "table"), ("approach", R, "table", "toolbox")],
+                   ("dispose", R, H, "spanner", "toolbox")),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(SPANNER_DROPS))
+def test_a_dropped_spanner_is_picked_up_off_the_floor_without_an_approach(kind):
+    # regression: the flat spanner's grasp point on the floor (5 mm up) lay below the arm's workspace floor,
+    # so with (closeto robot floor) holding every repair grasp failed "out of the arm's reach"
+    seed, before, faulted = SPANNER_DROPS[kind]
+    world = SimWorld(seed, init_of("putaway-spanner-table"), checks="oracle")
+    try:
+        for s in before:
+            assert run_step(world, *s) == (GoalStatus.SUCCEEDED, ""), s
+        assert run_step(world, *faulted, fault=kind) == (GoalStatus.SUCCEEDED, "")
+        assert [r.kind for r in world.drain_faults()] == [kind]
+        assert floor_is_close_for(world, "spanner")  # so the repair plan is look-down and grasp, no approach
+        body = world.scene.robot
+        stood = (body.x, body.y)
+        assert run_step(world, "look-down", R, "spanner", "floor") == (GoalStatus.SUCCEEDED, "")
+        assert run_step(world, "grasp", R, H, "spanner", "floor") == (GoalStatus.SUCCEEDED, "")
+        assert world.truth.holds(Atom("holding", (R, "spanner")))
+        moved = ((body.x - stood[0]) ** 2 + (body.y - stood[1]) ** 2) ** 0.5
+        assert 0.0 < moved <= 1.0  # it stepped closer, no further than STEP_CLOSER
+        if kind == "place_miss":
+            assert run_step(world, "turn", R, "toolbox") == (GoalStatus.SUCCEEDED, "")
+            assert run_step(world, "dispose", R, H, "spanner", "toolbox") == (GoalStatus.SUCCEEDED, "")
+            assert world.truth.holds(Atom("inside", ("spanner", "toolbox")))
+    finally:
+        world.close()
+
+
+@pytest.mark.parametrize("item", ["spanner", "screwdriver", "hammer"])
+def test_a_dropped_item_lands_where_a_grasp_picks_it_up(item):
+    import math
+
+    from vexm_bt.sim.drivers import TOP_PITCHES
+    from vexm_bt.sim.lab import SIDEWAYS, STEP_CLOSER, ActionGoal
+
+    world = SimWorld(2, init_of(f"putaway-{item}-table"), checks="oracle")
+    lab, body = world.lab, world.scene.robot
+    try:
+        for where in ("table", "toolbox", "shelf"):
+            for bearings in (SIDEWAYS, (math.radians(15), math.radians(60))):  # a slip; a miss
+                body.set_pose(*world.scene.layout.props[where].approach_pose())
+                drop = ActionGoal("drop", lab.drop_near_robot("grasp_slip", "test", item, bearings))
+                for _ in range(100):
+                    if drop.poll() is not GoalStatus.RUNNING:
+                        break
+                assert floor_is_close_for(world, item), (where, bearings)
+                grip = lab.grasp_point(item, front=False)
+                assert lab.reachable(grip, TOP_PITCHES) or lab.pose_to_reach(grip, TOP_PITCHES, STEP_CLOSER), (where, grip)
+    finally:
+        world.close()
+
+
+def test_a_put_steps_back_in_when_the_hand_no_longer_reaches_the_box():
+    # a grasp off the floor may leave the robot still close to the toolbox but out of the arm's reach of it
+    import math
+
+    from vexm_bt.sim.drivers import TOP_PITCHES
+
+    world = SimWorld(3, init_of("putaway-spanner-table"), checks="oracle")
+    lab, body = world.lab, world.scene.robot
+    try:
+        for s in [*SPANNER_TO_TABLE, ("grasp", R, H, "spanner", "table"), ("approach", R, "table", "toolbox")]:
+            assert run_step(world, *s) == (GoalStatus.SUCCEEDED, ""), s
+        x, y, yaw = body.x, body.y, body.yaw
+        back, right = 0.3, 0.3  # where the approach left it, backed off and to the right, facing the same way
+        body.set_pose(x - back * math.cos(yaw) + right * math.sin(yaw), y - back * math.sin(yaw) - right * math.cos(yaw), yaw)
+        world.scene.sync()
+        assert world.truth.holds(Atom("closeto", (R, "toolbox"))) and world.truth.holds(Atom("infront", (R, "toolbox")))
+        assert lab.free_spot("spanner", "toolbox", TOP_PITCHES, lab.hold_height("spanner", False)) is None
+        assert run_step(world, "dispose", R, H, "spanner", "toolbox") == (GoalStatus.SUCCEEDED, "")
+        assert world.truth.holds(Atom("inside", ("spanner", "toolbox")))
+    finally:
+        world.close()

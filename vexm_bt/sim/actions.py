@@ -71,7 +71,7 @@ def _approach(lab: Lab, step: str, a: dict, fault: str | None) -> list[Phase]:
                 return None  # already on the floor: nowhere to go
             near = min(on_floor, key=lambda n: math.dist(lab.scene.centre(n)[:2], (body.x, body.y)))
             point = lab.grasp_point(near, front=False)
-            return lab.pose_to_reach(point, TOP_PITCHES)
+            return lab.pose_to_reach(point, TOP_PITCHES, max_move=math.inf)  # not just a step closer: it goes there
         return lab.target(dst).approach_pose()
 
     def pose():
@@ -276,6 +276,18 @@ def _put(lab: Lab, step: str, item: str, where: str, fault: str | None, kind: st
         if scene.layout.props.get(where) is None:
             return f"no surface or container '{where}' in the lab"
         state["hold"] = lab.hold_height(item, front)
+        return None
+
+    def adjust():
+        # close to it but out of the arm's reach (a grasp off the floor stepped away): step back in
+        if lab.free_spot(item, where, pitches, state["hold"]) is not None:
+            return None
+        pose = lab.pose_to_place(item, where, pitches, state["hold"])
+        if pose is None:
+            return None  # the spot check says why
+        return lab.rig.base.go_to(lab.path_to(pose[:2]), pose[2], "step closer")
+
+    def choose():
         spot = lab.free_spot(item, where, pitches, state["hold"])
         if spot is None:
             return f"no free spot on {where} within reach"
@@ -295,7 +307,7 @@ def _put(lab: Lab, step: str, item: str, where: str, fault: str | None, kind: st
         x, y, z = state["spot"]
         scene.put(item, float(x), float(y), float(z), state["yaw"])
 
-    phases = [lab.do(check), lab.reach(above, pitches, name=f"over {where}"), lab.reach(low, pitches, name="lower"),
+    phases = [lab.do(check), adjust, lab.do(choose), lab.reach(above, pitches, name=f"over {where}"), lab.reach(low, pitches, name="lower"),
               lab.hand(False), lab.do(release), lab.settle(), lab.reach(above, pitches, clamp=True, name="retreat"), lab.stow()]
     if fault == "place_miss":
         phases += lab.drop_near_robot("place_miss", step, item, bearings=(math.radians(15), math.radians(60)))

@@ -24,12 +24,14 @@ from vexm_bt.sim.layout import Prop
 from vexm_bt.sim.nav import plan_path
 from vexm_bt.sim.scene import Scene
 from vexm_bt.sim.shapes import parts_extent
-from vexm_bt.sim.truth import Truth
+from vexm_bt.sim.truth import FLOOR_REACH, Truth
 from vexm_bt.worlds.base import FaultRecord
 
 Phase = Callable[[], "GoalHandle | str | None"]
-SIDEWAYS = (math.radians(70), math.radians(150))
-STEP_CLOSER = 1.0  # m: how far a grasp may move the base to reach (further is the approach action's job)  # bearings off the heading where a slipped object lands
+SIDEWAYS = (math.radians(70), math.radians(150))  # bearings off the heading where a slipped object lands
+STEP_CLOSER = 1.0  # m: how far a grasp may move the base to reach (further is the approach action's job)
+GRIP_CLEARANCE = 0.003  # m: how far above the arm's workspace floor the grasp point stays
+LANDING_SLACK = 0.2  # m: what a dropped thing may tumble or roll from its spot and still be picked up
 
 
 class ActionGoal(GoalHandle):
@@ -167,10 +169,20 @@ class Lab:
         self.person_seen = (p.x, p.y, p.yaw)
 
     def grasp_point(self, item: str, front: bool) -> np.ndarray:
+        """Where the hand closes on an item: mid-height from the front, near its top from above.
+
+        The grasp point never goes below :meth:`lowest_grip`: a flat thing on the floor (a
+        spanner is 1 cm thick) is pinched with the grasp point just above it, the fingertips,
+        which reach past the grasp point, closing round it.
+        """
         lo, hi = self.scene.aabb(item)
         h = hi[2] - lo[2]
         z = lo[2] + min(h / 2, 0.08) if front else hi[2] - min(0.04, h / 2)
-        return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, z])
+        return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, max(float(z), self.lowest_grip())])
+
+    def lowest_grip(self) -> float:
+        """The lowest world height the arm may put its grasp point at: its workspace floor, and a little."""
+        return rb.SHOULDER[2] + self.rig.arm.limits.workspace_min_z + GRIP_CLEARANCE
 
     def towards(self, point) -> np.ndarray:
         """Horizontal unit vector from the robot's shoulder to a point."""
@@ -199,51 +211,134 @@ class Lab:
         return not any(rect_overlap(fp, o) for o in [*self.obstacles(), self.scene.person.rect])
 
     def pose_to_reach(self, point, pitches, max_move: float = STEP_CLOSER) -> tuple[float, float, float] | None:
-        """The nearest stance, at most ``max_move`` away, from which the hand reaches ``point``, facing it."""
+        """The nearest stance, at most ``max_move`` away, from which the hand reaches ``point``, facing it.
+
+        Stances stand off the point by what the arm reaches at a table's height first; where
+        none of those will do (the floor is reached only nearer in, furniture or a wall in the
+        way), a closer-meshed ring of nearer stances.
+        """
+        for dists, headings in ((0.5, 0.6, 0.42), 16), ((0.5, 0.42, 0.34, 0.27), 36):
+            pose = self._nearest_stance(point, pitches, max_move, dists, headings)
+            if pose is not None:
+                return pose
+        return None
+
+    def _nearest_stance(self, point, pitches, max_move: float, dists, headings: int) -> tuple[float, float, float] | None:
         body = self.scene.robot
         best, best_cost = None, math.inf
-        for dist in (0.5, 0.6, 0.42):
-            for k in range(16):
-                a = 2 * math.pi * k / 16
+        for dist in dists:
+            for k in range(headings):
+                a = 2 * math.pi * k / headings
                 x, y = point[0] - (dist + rb.SHOULDER[0]) * math.cos(a), point[1] - (dist + rb.SHOULDER[0]) * math.sin(a)
-                if math.hypot(x - body.x, y - body.y) > max_move:
+                move = math.hypot(x - body.x, y - body.y)
+                cost = move + 0.2 * abs(wrap(a - body.yaw))
+                if move > max_move or cost >= best_cost:
                     continue
                 if not self.free_pose(x, y, a) or not self.reachable(point, pitches, (x, y, a)):
                     continue
-                cost = math.hypot(x - body.x, y - body.y) + 0.2 * abs(wrap(a - body.yaw))
-                if cost < best_cost:
-                    best, best_cost = (x, y, a), cost
+                best, best_cost = (x, y, a), cost
         return best
+
+    def can_pick_up(self, x: float, y: float, slack: float = 0.0) -> bool:
+        """Whether a thing lying on the floor at (x, y) is one a grasp picks up from here (stepping closer if need be).
+
+        ``slack`` keeps a margin for where a falling thing really comes to rest: the grasp
+        must need that much less than a full step closer, and the floor must be that much
+        nearer than what makes it "close" (:data:`~vexm_bt.sim.truth.FLOOR_REACH`).
+        """
+        body = self.scene.robot
+        if math.dist((x, y), (body.x, body.y)) > FLOOR_REACH - slack:
+            return False
+        point = np.array([x, y, self.lowest_grip()])  # the lowest grasp point: anything resting there is as high or higher
+        return self.reachable(point, TOP_PITCHES) or self.pose_to_reach(point, TOP_PITCHES, STEP_CLOSER - slack) is not None
 
     def floor_spot(self, around: tuple[float, float], radius: tuple[float, float], heading: float,
                    bearings: tuple[float, float], item: str) -> tuple[float, float]:
         """A random open spot on the floor near ``around``: where a dropped thing lands.
 
         The spot is one a robot could recover from: clear of furniture, not hidden behind
-        any from where the robot stands, and with room for the robot to stand and pick it up.
+        any from where the robot stands, near enough that the floor is "close", and with
+        room for the robot to stand and pick it up (with a margin for tumbling). Where no
+        random spot is such, the nearest such spot on rings round the robot, any bearing;
+        only where there is none at all, where the hand reaches without moving.
         """
         body = self.scene.robot
         room = self.scene.layout.room_rect.grown(-0.4)
         blocks = [*self.obstacles(), self.scene.person.rect]
+
+        def recoverable(x: float, y: float, in_view: bool = True) -> bool:
+            if not room.contains(x, y) or body.footprint().contains(x, y, 0.15):
+                return False
+            if any(o.contains(x, y, 0.25) or (in_view and o.intersects_segment((body.x, body.y), (x, y))) for o in blocks):
+                return False
+            return self.can_pick_up(x, y, LANDING_SLACK)
+
         for _ in range(80):
             r = self.rng.uniform(*radius)
             a = heading + self.rng.choice([-1, 1]) * self.rng.uniform(*bearings)
             x, y = around[0] + r * math.cos(a), around[1] + r * math.sin(a)
-            if not room.contains(x, y) or body.footprint().contains(x, y, 0.15):
-                continue
-            if any(o.contains(x, y, 0.25) or o.intersects_segment((body.x, body.y), (x, y)) for o in blocks):
-                continue
-            if self.pose_to_reach(np.array([x, y, 0.03]), TOP_PITCHES) is None:
-                continue
-            return x, y
-        return tuple(body.to_world((-0.6, 0.0, 0.0))[:2])  # behind the robot
+            if recoverable(x, y):
+                return x, y
+        mid = (bearings[0] + bearings[1]) / 2
+        rings = [(r, heading + math.radians(b)) for b in range(-180, 180, 10) for r in np.linspace(*radius, 4)]
+        rings.sort(key=lambda ra: min(abs(wrap(ra[1] - heading - mid)), abs(wrap(ra[1] - heading + mid))))  # the bearings asked for first
+        for in_view in (True, False):
+            for r, a in rings:
+                x, y = around[0] + r * math.cos(a), around[1] + r * math.sin(a)
+                if recoverable(x, y, in_view):
+                    return x, y
+        reach = body.to_world((rb.SHOULDER[0] + 0.35, rb.SHOULDER[1], 0.0))  # under the hand's reach, as it stands
+        return float(reach[0]), float(reach[1])
 
-    def free_spot(self, item: str, surface: str, pitches, hold_height: float) -> tuple[float, float, float, float] | None:
-        """A free, reachable place for ``item`` on a surface or in a container: x, y, the height there, yaw."""
-        scene = self.scene
-        prop = scene.layout.props.get(surface)
+    def free_spot(self, item: str, surface: str, pitches, hold_height: float,
+                  pose: tuple[float, float, float] | None = None) -> tuple[float, float, float, float] | None:
+        """A free, reachable place for ``item`` on a surface or in a container: x, y, the height there, yaw.
+
+        Reachable from where the robot stands, or from ``pose``.
+        """
+        prop = self.scene.layout.props.get(surface)
         if prop is None:
             return None
+        body = self.scene.robot
+        x0, y0, yaw0 = pose if pose is not None else (body.x, body.y, body.yaw)
+        c, s = math.cos(yaw0), math.sin(yaw0)
+        candidates = []
+        for x, y, z, yaw in self._open_spots(item, surface):
+            if not self.reachable(np.array([x, y, z + hold_height]), pitches, pose):
+                continue
+            local = (c * (x - x0) + s * (y - y0), -s * (x - x0) + c * (y - y0))
+            # straight ahead; into a box, towards its back, where the camera sees over the front wall
+            depth = 0.3 * (-local[0] if prop.inner() is not None else abs(local[0] - 0.6))
+            candidates.append((abs(local[1]) + depth, x, y, z, yaw))
+        if not candidates:
+            return None
+        return min(candidates)[1:]
+
+    def pose_to_place(self, item: str, surface: str, pitches, hold_height: float,
+                      max_move: float = STEP_CLOSER) -> tuple[float, float, float] | None:
+        """The nearest stance, at most ``max_move`` away, from which :meth:`free_spot` finds a place for ``item``.
+
+        A grasp may have stepped the base away from where the approach left it (to pick a
+        thing up off the floor): the robot is still close to the surface, the hand may no
+        longer reach it, so a place or dispose steps back in, as a grasp steps closer.
+        """
+        if surface == "floor":
+            return None  # a spot on the floor is in front of the robot wherever it stands
+        body = self.scene.robot
+        best, best_cost = None, math.inf
+        for x, y, z, _ in self._open_spots(item, surface):
+            pose = self.pose_to_reach(np.array([x, y, z + hold_height]), pitches, max_move)
+            if pose is None:
+                continue
+            cost = math.hypot(pose[0] - body.x, pose[1] - body.y) + 0.2 * abs(wrap(pose[2] - body.yaw))
+            if cost < best_cost:
+                best, best_cost = pose, cost
+        return best
+
+    def _open_spots(self, item: str, surface: str) -> list[tuple[float, float, float, float]]:
+        """Where on a surface or in a container ``item`` fits clear of other things: x, y, the height there, yaw."""
+        scene = self.scene
+        prop = scene.layout.props[surface]
         body = scene.robot
         if surface == "floor":
             ahead = body.to_world((rb.SHOULDER[0] + 0.45, 0.0, 0.0))
@@ -253,7 +348,7 @@ class Lab:
         others = [scene.footprint(n).grown(0.02) for n in scene.items if n != item and not scene.holder_of(n)]
         plan = scene.plans[item]
         now = quat_yaw(scene.item_pose(item)[1])
-        candidates = []
+        spots = []
         for rect, z in zones:
             for u in np.linspace(-0.9, 0.9, 7):
                 for v in np.linspace(-0.9, 0.9, 5):
@@ -266,15 +361,8 @@ class Lab:
                     fp = plan.footprint(x, y, yaw)
                     if any(rect_overlap(fp, o) for o in others):
                         continue
-                    if not self.reachable(np.array([x, y, z + hold_height]), pitches):
-                        continue
-                    local = body.to_base((x, y, 0.0))
-                    # straight ahead; into a box, towards its back, where the camera sees over the front wall
-                    depth = 0.3 * (-local[0] if prop.inner() is not None else abs(local[0] - 0.6))
-                    candidates.append((abs(local[1]) + depth, x, y, z, yaw))
-        if not candidates:
-            return None
-        return min(candidates)[1:]
+                    spots.append((x, y, z, yaw))
+        return spots
 
     def hold_height(self, item: str, front: bool) -> float:
         """How far above the object's bottom the hand holds it, in its resting pose."""
