@@ -22,7 +22,7 @@ from vexm_bt.sim.dataset import camera_in_base
 from vexm_bt.vision.geometry import CameraPose
 from vexm_bt.vision.perception import mental_map
 from vexm_bt.vision.relations import candidate_atoms
-from vexm_bt.vision.stream import Channel, VisualStream
+from vexm_bt.vision.stream import Channel, VisualStream, same_pose
 
 MAX_MAPS = 400  # per run: a long run with many failures still writes a bounded folder
 
@@ -87,8 +87,7 @@ class VisionChecks:
     def _fill(self) -> None:
         # a new frame every time, and enough to fill the buffer when the state (or the view) is new
         pose = self._pose()
-        same_view = self.stream.pose is not None and np.allclose(self.stream.pose.eye, pose.eye, atol=1e-3) and \
-            np.allclose(self.stream.pose.forward, pose.forward, atol=1e-3)
+        same_view = self.stream.pose is not None and same_pose(self.stream.pose, pose)
         self._capture(max(1, self.stream.buffer - (len(self.stream.frames) if same_view else 0)))
 
     def _aim(self, focus: str) -> bool:

@@ -64,7 +64,7 @@ class VisualStream:
     def push(self, rgb: np.ndarray, depth: np.ndarray, pose: CameraPose) -> FrameDetections:
         """Run a frame through the detectors and keep it in the buffer (the oldest drops out)."""
         det = self.detectors.detect(rgb)
-        if self.pose is not None and not _same_pose(self.pose, pose):
+        if self.pose is not None and not same_pose(self.pose, pose):
             self.frames.clear()  # the camera moved: frames from the other view do not stack
         self.pose = pose
         self.frames.append((det, rgb, np.nan_to_num(np.asarray(depth, dtype=np.float64), nan=0.0, posinf=0.0)))
@@ -88,5 +88,6 @@ class VisualStream:
                        {"segment_ms": (t1 - t0) * 1000, "relations_ms": (t2 - t1) * 1000})
 
 
-def _same_pose(a: CameraPose, b: CameraPose, tol: float = 1e-3) -> bool:
+def same_pose(a: CameraPose, b: CameraPose, tol: float = 1e-3) -> bool:
+    """Whether two camera poses are one view (frames taken from them stack in a buffer)."""
     return bool(np.allclose(a.eye, b.eye, atol=tol) and np.allclose(a.forward, b.forward, atol=tol))
