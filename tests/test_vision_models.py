@@ -36,7 +36,7 @@ def test_eval_relations_json_contract_and_quality(capsys):
     assert set(result["relations"]) == {TABLE_NAMES[r] for r in RELATIONS}
     assert result["n"] > 100
     assert result["average"] == pytest.approx(sum(result["relations"].values()) / 13, abs=1e-3)
-    # a floor under what the committed models measure (76% on 40 unseen scenes), so a broken stream fails loudly
+    # a floor under what the committed models measure (79% on 40 unseen scenes), so a broken stream fails loudly
     assert result["average"] >= 0.65
 
 
@@ -45,7 +45,7 @@ def test_eval_detector_json_contract(capsys):
     assert code == 0, err
     result = json.loads(out.strip().splitlines()[-1])
     for kind in ("objects", "hands"):
-        assert 0.3 <= result[kind]["mAP50"] <= 1.0, (kind, result[kind])  # measured 0.50 / 0.46 on 40 unseen scenes
+        assert 0.3 <= result[kind]["mAP50"] <= 1.0, (kind, result[kind])  # measured 0.71 / 0.54 on 40 unseen scenes
         assert all(0.0 <= v <= 1.0 for v in result[kind]["per_class"].values())
     assert {"table", "person", "cup"} <= set(result["objects"]["per_class"])
 

@@ -26,6 +26,7 @@ def add_train_parsers(train) -> None:
         q.add_argument("--batch-size", type=int, default=4)
         q.add_argument("--lr", type=float, default=2e-3)
         q.add_argument("--seed", type=int, default=0)
+        q.add_argument("--threads", type=int, default=1, help="torch threads: the cores free for this job (default 1)")
         q.add_argument("--out", default="models", help="folder of the weights and manifests")
         q.add_argument("--no-progress", action="store_true", help="no progress bar (the default when not on a terminal)")
     q = train.add_parser("dpm", help="fit the per-class Dirichlet process mixtures of the segmentation (eq. 2)")
@@ -54,6 +55,10 @@ def add_bench_parser(sub) -> None:
     q.add_argument("--frames", type=int, default=40)
     q.add_argument("--seed", type=int, default=20_000_000, help="first scene seed of the frames")
     q.add_argument("--models", default=None, metavar="DIR")
+    q.add_argument("--baseline-models", default=None, metavar="DIR",
+                   help="the previous detector design's weights, timed on the same frames (bench/baseline_v1.py)")
+    q.add_argument("--check-runs", type=int, default=0, metavar="N",
+                   help="also time every whole check of N bring tasks in the sim with vision checks")
     q.add_argument("--json", action="store_true")
 
 
@@ -72,13 +77,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     command = "vexm " + shlex.join(args.argv)
     out = _folder(args.out)
     if args.train_command in ("detector", "hands"):
-        if args.iterations < 1 or args.batch_size < 1 or args.lr <= 0:
-            raise VexmError("--iterations and --batch-size must be at least 1 and --lr positive", fix="e.g. --iterations 6000")
+        if args.iterations < 1 or args.batch_size < 1 or args.lr <= 0 or args.threads < 1:
+            raise VexmError("--iterations, --batch-size and --threads must be at least 1 and --lr positive", fix="e.g. --iterations 6000")
         from vexm_bt.vision.train_detector import DetectorTrainConfig, train_detector
 
         kind = "objects" if args.train_command == "detector" else "hands"
         cfg = DetectorTrainConfig(kind=kind, data=[str(d) for d in args.data], val_data=args.val_data, iterations=args.iterations,
-                                  batch_size=args.batch_size, lr=args.lr, seed=args.seed)
+                                  batch_size=args.batch_size, lr=args.lr, seed=args.seed, threads=args.threads)
         manifest = train_detector(cfg, out, command=command, progress=_progress(args))
         print(json.dumps({"file": manifest["file"], "metrics": manifest["metrics"]}), flush=True)
     elif args.train_command == "dpm":
@@ -142,6 +147,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
         raise VexmError(f"--frames must be at least 1, got {args.frames}", fix="e.g. --frames 40")
     from vexm_bt.vision.bench import bench_vision, format_bench
 
-    result = bench_vision(args.frames, args.seed, args.models)
+    if args.check_runs < 0:
+        raise VexmError(f"--check-runs must be 0 or more, got {args.check_runs}", fix="e.g. --check-runs 2")
+    if args.baseline_models and not (Path(args.baseline_models) / "detector_objects.pt").is_file():
+        raise VexmError("no detector_objects.pt of the previous design there", source=args.baseline_models,
+                        fix="git show a7a021d:models/detector_objects.pt > DIR/detector_objects.pt (and detector_hands.pt)")
+    result = bench_vision(args.frames, args.seed, args.models, args.baseline_models, args.check_runs)
     print(json.dumps(result) if args.json else format_bench(result))
     return EXIT_OK

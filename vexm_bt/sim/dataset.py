@@ -20,6 +20,9 @@ from vexm_bt.sim.scene import Scene, build_scene
 from vexm_bt.sim.truth import Truth
 
 VIEWS_PER_SCENE = 4  # images taken in one scene before a new one is built
+# share of viewpoints that face a free item from where a task would stand (0.6-1.4 m): the items are
+# what the checks ask about, and a view of the whole room shows them at a few pixels
+ITEM_VIEW_SHARE = 0.4
 ITEM_CLASSES = tuple(props.ITEMS)
 LANDMARK_CLASSES = ("table", "shelf", "chair", "toolbox", "door", "tvmonitor", "floor")
 CATEGORIES: list[dict] = (
@@ -69,6 +72,13 @@ def _shuffle_state(scene: Scene, rng: np.random.Generator) -> None:
         scene.put_in_hand(items.pop(), "robot")  # the viewpoint raises the arm into view
     if rng.random() < 0.35 and items:
         scene.put_in_hand(items.pop(), "person")
+    box = scene.layout.props.get("toolbox")
+    if box is not None and box.inner() is not None and rng.random() < 0.35 and items:
+        # an item inside the toolbox (the relation data needs positive Inside and non-Empty samples)
+        rect, z0, _ = box.inner()
+        x, y = rect.to_world(rng.uniform(-0.4, 0.4) * rect.hx, rng.uniform(-0.3, 0.3) * rect.hy)
+        scene.put(items.pop(), x, y, z0, yaw=rect.yaw + rng.uniform(-0.2, 0.2))
+        scene.settle(240)
     if rng.random() < 0.3 and items:
         body = scene.robot
         a = rng.uniform(-math.pi, math.pi)
@@ -87,15 +97,29 @@ def _viewpoint(scene: Scene, arm: SimArm, rng: np.random.Generator) -> None:
     target = props_[int(rng.integers(len(props_)))]
     prop = scene.layout.props[target]
     x, y, yaw = prop.approach_pose()
-    if rng.random() < 0.5:  # back off: more of the room in view
+    free_items = [n for n in scene.items if n in ITEM_CLASSES and not scene.holder_of(n)]
+    item_view = bool(free_items) and rng.random() < ITEM_VIEW_SHARE
+    if rng.random() < (0.25 if item_view else 0.5):  # back off: more of the room in view
         back = rng.uniform(0.2, 1.5)
         x, y = x - back * math.cos(yaw), y - back * math.sin(yaw)
     x, y = x + rng.uniform(-0.2, 0.2), y + rng.uniform(-0.2, 0.2)
     room = scene.layout.room_rect.grown(-0.3)
     x, y = float(np.clip(x, -room.hx, room.hx)), float(np.clip(y, -room.hy, room.hy))
+    look = prop.look_point() + rng.uniform(-0.25, 0.25, 3)
+    if item_view:
+        item = free_items[int(rng.integers(len(free_items)))]
+        centre = scene.centre(item)
+        for _ in range(8 if centre is not None else 0):
+            # face the item from about where a task stands to pick it up (0.6-1.4 m away), off the furniture
+            a = math.atan2(y - centre[1], x - centre[0]) + rng.uniform(-0.8, 0.8)
+            r = rng.uniform(0.6, 1.4)
+            sx, sy = float(centre[0] + r * math.cos(a)), float(centre[1] + r * math.sin(a))
+            if room.contains(sx, sy) and not any(p.rect.contains(sx, sy, 0.25) for n, p in scene.layout.props.items() if n != "floor"):
+                x, y, yaw = sx, sy, math.atan2(centre[1] - sy, centre[0] - sx)
+                look = np.asarray(centre) + rng.uniform(-0.08, 0.08, 3)
+                break
     body = scene.robot
     body.set_pose(x, y, wrap(yaw + rng.uniform(-0.4, 0.4)))
-    look = prop.look_point() + rng.uniform(-0.25, 0.25, 3)
     pan, tilt = body.head_angles_to(look)
     body.set_head(float(np.clip(pan, -2.7, 2.7)), float(np.clip(tilt, -0.8, 0.5)))
     if scene.held_by("robot") or rng.random() < 0.3:  # the hand in view, now and then

@@ -5,14 +5,16 @@ execution state fill the buffer (up to L; an action or a search step starts a ne
 the stream gives every atom of the check its probability. The robot looks at what it checks:
 the actions already point the head at their landmark or item, so the check is read in the
 current view first; the atoms that do not hold there are read again, each group in a view of what
-it is about: the robot's own hand (where the arm's forward kinematics puts it), a landmark (where
-the map has it) or the person (where they were last seen); then the head turns back.
-Nothing here reads the simulator's ground truth (the look points come from the robot's map).
+it is about: the robot's own hand (where the arm's forward kinematics puts it), an item (where the
+stream last saw it, else the landmark the check puts it on or in), a landmark (where the map has
+it) or the person (where they were last seen); then the head turns back. Every head move goes
+through the pan-tilt driver. Nothing here reads the simulator's ground truth (the look points come
+from the robot's map, its odometry and what the stream saw).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -35,16 +37,29 @@ def about_own_hand(atoms: Sequence[Atom]) -> bool:
     return any("robothand" in a.args or (a.predicate in ("holding", "free") and a.args[0] == "robot") for a in atoms)
 
 
-def focus_of(atoms: Sequence[Atom]) -> str | None:
-    """What a check is about, to look at: the robot's own hand, else the first landmark it names (the person
-    for the person's hand)."""
+def focus_of(atoms: Sequence[Atom], seen: Collection[str] = ()) -> str | None:
+    """What a check is about, to look at: the robot's own hand; else an item it names that the stream has seen
+    (names in ``seen``); else the first landmark it names (the person for the person's hand); else an item
+    it names (the caller then looks for where the item was last seen or what it stands on)."""
     if about_own_hand(atoms):
         return "robothand"
+    items = [n for a in atoms for n in a.args if n not in LANDMARKS and n not in ("robot", "hand", "robothand")]
+    for name in items:
+        if name in seen:
+            return name
     for atom in atoms:
         for name in reversed(atom.args):
             name = "person" if name == "hand" else name
             if name in LANDMARKS:
                 return name
+    return items[0] if items else None
+
+
+def support_of(item: str, atoms: Sequence[Atom]) -> str | None:
+    """The landmark a check's own atoms put ``item`` on or in (where to look for it when it was not seen yet)."""
+    for atom in atoms:
+        if atom.predicate in ("on", "inside") and atom.args[0] == item and atom.args[1] in LANDMARKS:
+            return atom.args[1]
     return None
 
 
@@ -57,6 +72,7 @@ class VisionChecks:
         self.last: Channel | None = None
         self.map_dir: Path | None = None  # where mental maps go (the run folder's mental_maps/), None: nowhere
         self.maps_written = 0
+        self.seen: dict[str, np.ndarray] = {}  # item -> world point where the stream last saw it (odometry + depth)
 
     def _write_map(self, tag: str) -> None:
         """A mental map of the last channel: written for failing checks and search steps, the moments worth seeing."""
@@ -90,11 +106,39 @@ class VisionChecks:
         same_view = self.stream.pose is not None and same_pose(self.stream.pose, pose)
         self._capture(max(1, self.stream.buffer - (len(self.stream.frames) if same_view else 0)))
 
-    def _aim(self, focus: str) -> bool:
-        """Point the head at ``focus`` (the own hand by kinematics, a landmark by the map, the person where last
-        seen); False when the robot does not know where that is or the head already points there."""
+    def _remember(self, perception) -> None:
+        """Where each item in view is, in the world: the centre of its back-projected points, by the odometry."""
+        if perception is None:
+            return
         body = self.lab.scene.robot
-        point = body.tcp() if focus == "robothand" else self.lab.look_point(focus)
+        for name, obj in perception.objects.items():
+            if name not in LANDMARKS and name not in ("robothand", "hand") and obj.prob >= 0.5 and obj.geometry.has_points:
+                self.seen[name] = body.to_world(np.median(obj.geometry.points, axis=0))
+
+    def _look_point(self, focus: str, atoms: Sequence[Atom]) -> np.ndarray | None:
+        body = self.lab.scene.robot
+        if focus == "robothand":
+            return body.tcp()
+        if focus in self.seen:
+            return self.seen[focus]
+        if focus not in LANDMARKS:  # an item never seen: look at what the check puts it on or in
+            support = support_of(focus, atoms)
+            return None if support is None else self.lab.look_point(support)
+        return self.lab.look_point(focus)
+
+    def _move_head(self, pan: float, tilt: float) -> None:
+        """Through the pan-tilt driver, polled to the end (each poll is a slice of simulated time)."""
+        goal = self.lab.rig.head.move_to(pan, tilt)
+        for _ in range(1000):
+            if goal.poll().done:
+                break
+        self.lab.scene.sync()
+
+    def _aim(self, focus: str, atoms: Sequence[Atom]) -> bool:
+        """Point the head at ``focus`` (see :meth:`_look_point`); False when the robot does not know where that
+        is or the head already points there."""
+        body = self.lab.scene.robot
+        point = self._look_point(focus, atoms)
         if point is None:
             return False
         lim = self.lab.rig.head.limits
@@ -103,8 +147,7 @@ class VisionChecks:
         old_pan, old_tilt = body.head()
         if abs(pan - old_pan) < AIM_TOLERANCE and abs(tilt - old_tilt) < AIM_TOLERANCE:
             return False
-        body.set_head(pan, tilt)
-        self.lab.scene.sync()
+        self._move_head(pan, tilt)
         return True
 
     def channel(self, atoms: Sequence[Atom], expected: Sequence[bool] | None = None) -> Channel:
@@ -113,10 +156,11 @@ class VisionChecks:
         the person), then the head turns back. What is expected absent and not in view counts as absent."""
         self._fill()
         first = self.stream.open_channel(atoms)
+        self._remember(first.perception)
         values = dict(first.V)
         groups: dict[str, list[Atom]] = {}
         for k, atom in enumerate(atoms):
-            focus = focus_of([atom])
+            focus = focus_of([atom], self.seen)
             wanted = expected is None or expected[k]
             if focus is not None and wanted and values.get(atom, 0.0) < 0.5:
                 groups.setdefault(focus, []).append(atom)
@@ -124,14 +168,14 @@ class VisionChecks:
         saved = body.head()
         try:
             for focus, group in groups.items():
-                if self._aim(focus):
+                if self._aim(focus, atoms):
                     self._fill()
-                    values.update(self.stream.open_channel(group).V)
-                    body.set_head(*saved)
-                    self.lab.scene.sync()
+                    channel = self.stream.open_channel(group)
+                    self._remember(channel.perception)
+                    values.update(channel.V)
         finally:
-            body.set_head(*saved)
-            self.lab.scene.sync()
+            if max(abs(a - b) for a, b in zip(body.head(), saved)) > 1e-6:
+                self._move_head(*saved)
         self.last = Channel(tuple(atoms), first.F, values, first.perception, first.timings_ms)
         return self.last
 

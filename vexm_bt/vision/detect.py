@@ -1,7 +1,7 @@
 """Both detectors on one backbone pass, and the stable boxes of eq. 1 over the frame buffer.
 
 ``Detectors.detect(rgb)`` gives a frame's detections of both models (every box with the full
-softmax of its model) and the active features (the conv5 map) the segmentation reads.
+softmax of its model) and the active features (the fused stride-4 map) the segmentation reads.
 ``stable_boxes`` reads eq. 1 as it can be computed: the paper's formula, an argmax over the
 buffer of a summed softmax, is garbled as printed (the sum runs over the index the argmax takes).
 Our reading: detections of one class in different frames of the buffer that overlap (IoU >= 0.5)
@@ -25,7 +25,7 @@ SCORE_THRESH = 0.3  # a box below this class probability is not kept in a frame
 @dataclasses.dataclass
 class FrameDetections:
     """One frame through both detectors: boxes (K, 4) x0 y0 x1 y1, class names, class probability,
-    and the active features (C, H/8, W/8) of the frame."""
+    and the active features (C, H/4, W/4) of the frame."""
 
     boxes: np.ndarray
     classes: list[str]
@@ -58,14 +58,14 @@ class Detectors:
         self._torch = torch
 
     def features(self, rgb: np.ndarray):
-        """The active features of an (H, W, 3) uint8 image, as a (1, C, H/8, W/8) tensor."""
+        """The image as a (1, 3, H, W) tensor and its feature pyramid (see ``detector.Backbone``)."""
         torch = self._torch
         x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float().div_(255.0)
         with torch.no_grad():
             return x, self.backbone(x)
 
     def detect(self, rgb: np.ndarray, score_thresh: float = SCORE_THRESH) -> FrameDetections:
-        from vexm_bt.vision.detector import image_list
+        from vexm_bt.vision.detector import active_features, image_list
 
         x, feats = self.features(rgb)
         images = image_list(x)
@@ -75,7 +75,7 @@ class Detectors:
             boxes.append(det["boxes"].numpy())
             classes += [heads.classes[int(k) - 1] for k in det["labels"]]
             scores.append(det["scores"].numpy())
-        return FrameDetections(np.concatenate(boxes).reshape(-1, 4), classes, np.concatenate(scores), feats[0].numpy())
+        return FrameDetections(np.concatenate(boxes).reshape(-1, 4), classes, np.concatenate(scores), active_features(feats)[0].numpy())
 
 
 def box_iou(a: Sequence[float], b: Sequence[float]) -> float:

@@ -1,6 +1,6 @@
 """Segmentation inside a box by Dirichlet process mixtures over active-feature pixels (paper eq. 2).
 
-Observations: inside an object's box, the 25 pixels where the active features (the conv5 map,
+Observations: inside an object's box, the 25 pixels where the active features (the fused stride-4 map,
 each channel scaled by its maximum over the frame, summed over channels, upsampled to the image)
 are strongest; each gives RGB (0-1) and depth, 25 x 4 per box. One Dirichlet process mixture of
 full-covariance Gaussians per class (scikit-learn's BayesianGaussianMixture with a

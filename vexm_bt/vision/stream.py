@@ -56,14 +56,21 @@ class VisualStream:
         self.buffer = buffer
         self.frames: deque = deque(maxlen=buffer)
         self.pose: CameraPose | None = None
+        self._last: tuple[np.ndarray, FrameDetections] | None = None  # the last frame's colour and its detections
 
     def reset(self) -> None:
         """A new execution state: the old frames no longer show the world."""
         self.frames.clear()
 
     def push(self, rgb: np.ndarray, depth: np.ndarray, pose: CameraPose) -> FrameDetections:
-        """Run a frame through the detectors and keep it in the buffer (the oldest drops out)."""
-        det = self.detectors.detect(rgb)
+        """Run a frame through the detectors and keep it in the buffer (the oldest drops out). The detectors are
+        deterministic, so a colour image identical to the last one (a still scene rendered again: only the depth
+        noise differs) reuses its detections."""
+        if self._last is not None and self._last[0].shape == rgb.shape and np.array_equal(self._last[0], rgb):
+            det = self._last[1]
+        else:
+            det = self.detectors.detect(rgb)
+            self._last = (np.array(rgb, copy=True), det)
         if self.pose is not None and not same_pose(self.pose, pose):
             self.frames.clear()  # the camera moved: frames from the other view do not stack
         self.pose = pose

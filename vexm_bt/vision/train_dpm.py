@@ -15,7 +15,7 @@ import numpy as np
 
 from vexm_bt.errors import VexmError
 from vexm_bt.vision import model_files
-from vexm_bt.vision.detector import HAND_CLASSES, OBJECT_CLASSES
+from vexm_bt.vision.detector import HAND_CLASSES, OBJECT_CLASSES, active_features
 from vexm_bt.vision.segment import FILE, Segmenter, fit_mixture, observations, saliency
 
 SEGMENTED = tuple(c for c in OBJECT_CLASSES if c != "distractor") + HAND_CLASSES
@@ -56,7 +56,7 @@ def train_dpm(data: Path, out_dir: Path, boxes_per_class: int = 100, seed: int =
         depth = depth.astype(np.float64) * img.get("depth_scale", 0.001)
         x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float() / 255.0
         with torch.no_grad():
-            feats = backbone(x)[0].numpy()
+            feats = active_features(backbone(x))[0].numpy()
         sal = saliency(feats, (rgb.shape[1], rgb.shape[0]))
         for ann in wanted:
             bx, by, bw, bh = ann["bbox"]
