@@ -47,8 +47,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--problem")
     p.add_argument("--param", action="append", default=[], metavar="K=V")
     p.add_argument("--world", default="symbolic", choices=["symbolic", "sim"])
+    p.add_argument("--robot", default=None, metavar="FILE",
+                   help="run on the robot this robot YAML describes, through its drivers (e.g. robots/lab_hw.yaml)")
     p.add_argument("--checks", default=None, choices=["vision", "oracle"],
-                   help="who answers the checks in the sim world: the visual stream (default) or the ground truth")
+                   help="who answers the checks: the visual stream (the sim's default) or the ground truth (the robot's default)")
     p.add_argument("--buffer", type=int, default=None, metavar="L", help="frames per channel of the visual stream (default 3)")
     p.add_argument("--models", default=None, metavar="DIR", help="folder of the visual stream's models (default models/)")
     p.add_argument("--faults", default="", help="e.g. noop:0.3,flip:0.3 (symbolic)")
@@ -66,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
     p.add_argument("--quiet", action="store_true", help="no live view or event lines")
 
-    p = sub.add_parser("sim", help="the simulated lab: datasets and camera views")
+    p = sub.add_parser("sim", help="the simulated lab: datasets, camera views, serving it as a robot")
     sim = p.add_subparsers(dest="sim_command", required=True, parser_class=_Parser)
     q = sim.add_parser("dataset", help="write RGB, depth and annotations of random scenes")
     q.add_argument("--n", type=int, required=True, help="number of images")
@@ -76,6 +78,14 @@ def build_parser() -> argparse.ArgumentParser:
     q = sim.add_parser("view", help="write what the camera sees from a few poses as PNG")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", required=True)
+    q = sim.add_parser("serve", help="run the lab in real time behind the real robot's protocols (P2OS, PTU-46, rosbridge)")
+    q.add_argument("--seed", type=int, default=0, help="the lab of this seed, as `vexm run --world sim --seed N` builds it")
+    q.add_argument("--write-robot", required=True, metavar="FILE", help="robot file to write (its map goes beside it)")
+    q.add_argument("--faults", default="", help="e.g. grasp_slip:0.3,base_turned:0.2 (the sim's kinds, at device events)")
+    q.add_argument("--rate", type=float, default=50.0, metavar="HZ", help="simulation steps a second (default 50)")
+    q.add_argument("--port", type=int, default=0, help="rosbridge port (default 0: any free port)")
+    q.add_argument("--tree", default=None, help="arrange the lab as this tree's problem says (as `vexm run TREE --world sim`)")
+    q.add_argument("--param", action="append", default=[], metavar="K=V", help="parameters of --tree")
 
     p = sub.add_parser("train", help="train a learned model")
     train = p.add_subparsers(dest="train_command", required=True, parser_class=_Parser)
@@ -182,6 +192,8 @@ def cmd_run(args) -> int:
 
 
 def cmd_sim(args) -> int:
+    if args.sim_command == "serve":
+        return cmd_sim_serve(args)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise VexmError("--out exists and is not a folder", source=str(out), fix="give a folder path")
@@ -198,6 +210,32 @@ def cmd_sim(args) -> int:
         written = write_views(args.seed, out)
         print(f"wrote {len(written) if written else 'the'} views to {out}")
     return EXIT_OK
+
+
+def cmd_sim_serve(args) -> int:
+    from vexm_bt.sim.faults import parse_faults
+
+    robot = Path(args.write_robot)
+    if robot.is_dir():
+        raise VexmError("--write-robot is a folder", source=str(robot), fix="give a file path, e.g. served.yaml")
+    if not robot.parent.is_dir():
+        raise VexmError("--write-robot's folder does not exist", source=str(robot), fix="create the folder first")
+    if not 1.0 <= args.rate <= 1000.0:
+        raise VexmError(f"--rate must be between 1 and 1000 steps a second, got {args.rate:g}", fix="e.g. --rate 50")
+    if not 0 <= args.port <= 65535:
+        raise VexmError(f"--port must be 0..65535, got {args.port}", fix="e.g. --port 9090, or 0 for any free port")
+    if args.param and not args.tree:
+        raise VexmError("--param applies to --tree only", fix="drop --param or give --tree")
+    parse_faults(args.faults)  # a bad spec is a one-line error before the lab is built
+    init = None
+    if args.tree:
+        from vexm_bt.trees import load_tree, parse_params
+
+        init = set(load_tree(args.tree, parse_params(args.param)).session.initial_state)
+    from vexm_bt.sim.serve import ServeOptions, serve
+
+    return serve(ServeOptions(seed=args.seed, robot_file=robot, faults=args.faults, rate=args.rate, port=args.port,
+                              init_atoms=init))
 
 
 def _search_config(args):

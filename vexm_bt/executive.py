@@ -19,6 +19,7 @@ class RunResult:
     ticks: int
     wall_s: float
     interrupted: bool = False
+    reason: str = ""  # why a run stopped early (a device lost, a signal)
 
 
 class Executive:
@@ -31,8 +32,10 @@ class Executive:
         rate_hz: float = 20.0,
         max_ticks: int = 100_000,
         on_tick: Callable[[Executive], None] | None = None,
+        guard: Callable[[], str | None] | None = None,
     ):
         self.root, self.runtime = root, runtime
+        self.guard = guard  # after each tick: a reason to stop now (a lost device), or None
         self.period = 1.0 / rate_hz if rate_hz > 0 else 0.0
         self.max_ticks, self.on_tick = max_ticks, on_tick
         self.ticks = 0
@@ -52,6 +55,7 @@ class Executive:
         start = time.perf_counter()
         next_tick = start
         interrupted = False
+        lost = ""
         status = Status.INVALID
         try:
             while self.ticks < self.max_ticks:
@@ -59,6 +63,8 @@ class Executive:
                 if self.on_tick is not None:
                     self.on_tick(self)
                 if status in (Status.SUCCESS, Status.FAILURE):
+                    break
+                if self.guard is not None and (lost := self.guard() or ""):
                     break
                 if self.period:
                     next_tick += self.period
@@ -70,7 +76,7 @@ class Executive:
         except KeyboardInterrupt:
             interrupted = True
         finally:
-            if interrupted:
+            if interrupted or lost:
                 # Ctrl-C can land in a behaviour's first update(), after initialise() started its
                 # goal but before py_trees marked it RUNNING; Composite.stop() skips such a node.
                 for node in self.root.iterate():
@@ -80,11 +86,13 @@ class Executive:
         wall = time.perf_counter() - start
         if interrupted:
             state = "interrupted"
+        elif lost:
+            state = "device lost"
         elif status is Status.SUCCESS:
             state = "success"
         elif status is Status.FAILURE:
             state = "failure"
         else:
             state = "tick limit"
-        log.event("task_end", status=state, ticks=self.ticks, wall_s=round(wall, 3))
-        return RunResult(status is Status.SUCCESS and not interrupted, state, self.ticks, wall, interrupted)
+        log.event("task_end", status=state, ticks=self.ticks, wall_s=round(wall, 3), **({"reason": lost} if lost else {}))
+        return RunResult(status is Status.SUCCESS and not interrupted and not lost, state, self.ticks, wall, interrupted, lost)

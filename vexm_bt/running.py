@@ -18,18 +18,20 @@ from vexm_bt.errors import VexmError
 VIEWS = ("live", "plain", "none")
 
 
-def load_for_run(args):
+def load_for_run(args, initial_state=None):
+    """The tree (or PDDL pair) of a run; ``initial_state(session)`` replaces the problem's :init (a robot's perception)."""
     from vexm_bt.trees import load_tree, parse_params, tree_for_problem
 
     if args.tree and (args.domain or args.problem):
         raise VexmError("give either a tree file or --domain and --problem, not both", fix="drop one")
     if args.tree:
-        return load_tree(args.tree, parse_params(args.param), planner=args.planner, timeout=args.plan_timeout)
+        return load_tree(args.tree, parse_params(args.param), planner=args.planner, timeout=args.plan_timeout,
+                         initial_state=initial_state)
     if not (args.domain and args.problem):
         raise VexmError("nothing to run", fix="give a tree file, or --domain D --problem P")
     if args.param:
         raise VexmError("--param applies to tree files only", fix="drop --param or give a tree file")
-    return tree_for_problem(args.domain, args.problem, planner=args.planner, timeout=args.plan_timeout)
+    return tree_for_problem(args.domain, args.problem, planner=args.planner, timeout=args.plan_timeout, initial_state=initial_state)
 
 
 def make_world(args, loaded):
@@ -68,6 +70,12 @@ def run_task(args, *, view: str = "none", world_hook: Callable[[Any], None] | No
 
     if view not in VIEWS:
         raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
+    if getattr(args, "robot", None):
+        if world_hook is not None:
+            raise VexmError("a robot run takes no world hook (faults are armed in simulated worlds only)", fix="run it in --world sim")
+        from vexm_bt.robot.run import run_on_robot
+
+        return run_on_robot(args, view=view, start_fields=start_fields)
     if args.retries < 0 or args.search_steps < 1 or args.max_ticks < 1 or args.rate < 0:
         raise VexmError("--retries, --search-steps, --max-ticks and --rate must be positive", fix="e.g. --retries 10")
     reset_plan_ids()

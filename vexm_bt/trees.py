@@ -73,9 +73,14 @@ def parse_params(pairs: list[str] | None) -> dict[str, str]:
 
 
 def load_tree(
-    path: str | Path, params: dict[str, str] | None = None, planner: str | None = None, timeout: float | None = None
+    path: str | Path, params: dict[str, str] | None = None, planner: str | None = None, timeout: float | None = None,
+    initial_state=None,
 ) -> LoadedTree:
-    """Read, validate and compile a tree file; every error names the file, the line and the fix."""
+    """Read, validate and compile a tree file; every error names the file, the line and the fix.
+
+    ``initial_state(session)``, when given, replaces the problem file's ``:init`` by what it returns
+    (a robot perceives its initial state; the problem file then gives only the objects).
+    """
     path = Path(path)
     doc = _compose(path)
     top = _mapping(doc, path, "the tree file")
@@ -107,6 +112,8 @@ def load_tree(
     if timeout:
         kwargs["timeout"] = timeout
     session = PlanningSession(domain, problem, **kwargs)
+    if initial_state is not None:
+        session.initial_state = frozenset(initial_state(session))
     builder = _Builder(session, planner)
     root = builder.build(top["root"][1], values, path)
     name = _scalar(top["name"][1], values, path) if "name" in top else path.stem
@@ -114,13 +121,15 @@ def load_tree(
 
 
 def tree_for_problem(
-    domain: str | Path, problem: str | Path, planner: str | None = None, timeout: float | None = None
+    domain: str | Path, problem: str | Path, planner: str | None = None, timeout: float | None = None, initial_state=None
 ) -> LoadedTree:
-    """A tree for a bare PDDL pair: the problem's goal as one plan."""
+    """A tree for a bare PDDL pair: the problem's goal as one plan (``initial_state`` as in :func:`load_tree`)."""
     kwargs = {"planner": planner} if planner else {}
     if timeout:
         kwargs["timeout"] = timeout
     session = PlanningSession(domain, problem, **kwargs)
+    if initial_state is not None:
+        session.initial_state = frozenset(initial_state(session))
     from vexm_bt.bt.compiler import compile_goals
 
     root, _ = compile_goals(session, [session.goal], name=Path(problem).stem, planner=planner)

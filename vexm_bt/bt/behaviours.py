@@ -59,8 +59,20 @@ class Check(RuntimeBehaviour):
         self._texts = [str(lit) for lit in literals]
         self._monitor_phase = "post" if phase == "goal" else phase
 
+    _look: GoalHandle | None = None
+
+    def initialise(self) -> None:
+        # a world that must look first (turn the head, wait for a fresh view) returns a goal: RUNNING till it ends
+        self._look = self.runtime.world.look(self._atoms, self._expected) if self._atoms else None
+
     def update(self) -> Status:
         rt = self.runtime
+        look = self._look
+        if look is not None:
+            if look.poll() is GoalStatus.RUNNING:
+                self.feedback_message = f"looking: {look.name}"
+                return Status.RUNNING
+            self._look = None  # done (or it could not look: the answer is what is seen as it is)
         rt.stats["checks"] += 1
         started = time.perf_counter()
         probabilities = rt.world.check(self._atoms, self._expected) if self._atoms else []
@@ -105,6 +117,12 @@ class Check(RuntimeBehaviour):
         else:
             self.feedback_message = f"tau(fail)={row[-1]:.2f} > tau(next): loss {loss:.2f}"
         return Status.FAILURE
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status is Status.INVALID and self._look is not None and not self._look.status.done:
+            self._look.cancel()
+        if new_status is Status.INVALID:
+            self._look = None
 
 
 class Execute(RuntimeBehaviour):

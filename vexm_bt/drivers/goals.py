@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 import threading
+from collections.abc import Callable
 
 
 class GoalStatus(enum.Enum):
@@ -77,3 +78,49 @@ class DoneGoal(GoalHandle):
             self.fail(error)
         else:
             self.succeed()
+
+
+Phase = Callable[[], "GoalHandle | str | None"]
+
+
+class PhasedGoal(GoalHandle):
+    """A sequence of *phases* run in order, one driver poll per ``poll()``: what a lab action is.
+
+    A phase is a function called when it is reached (so targets are computed from the world as
+    it is then); it returns a goal handle to poll, None when it finished at once, or a string:
+    the reason the whole goal fails. Cancelling cancels the phase in flight.
+    """
+
+    def __init__(self, name: str, phases: list[Phase]):
+        super().__init__(name)
+        self.phases = phases
+        self.index = 0
+        self.current: GoalHandle | None = None
+
+    @property
+    def feedback(self) -> str:
+        what = self.current.name if self.current else "starting"
+        return f"{self.name}: phase {min(self.index, len(self.phases))}/{len(self.phases)} ({what})"
+
+    def _poll(self) -> None:
+        while self.current is None:
+            if self.index >= len(self.phases):
+                self.succeed()
+                return
+            out = self.phases[self.index]()
+            self.index += 1
+            if isinstance(out, str):
+                self.fail(out)
+                return
+            self.current = out
+        status = self.current.poll()
+        if status is GoalStatus.SUCCEEDED:
+            self.current = None
+            if self.index >= len(self.phases):
+                self.succeed()
+        elif status.done:
+            self.fail(f"{self.current.name}: {self.current.reason}")
+
+    def _cancel(self) -> None:
+        if self.current is not None:
+            self.current.cancel()

@@ -96,16 +96,7 @@ class JacoRosbridge(Arm):
         import roslibpy  # only when a Jaco is actually used
 
         cfg = self.config
-        try:
-            ros = roslibpy.Ros(cfg.host, cfg.port, transport=cfg.transport)
-        except TypeError:  # roslibpy < 2.1 has only the twisted transport
-            ros = roslibpy.Ros(cfg.host, cfg.port)
-        try:
-            ros.run(timeout=cfg.connect_timeout)
-        except Exception:  # RosTimeoutError, or a socket error from the transport
-            _stop_reconnecting(ros)
-            raise DriverError(f"cannot reach rosbridge at {self.url} within {cfg.connect_timeout} s",
-                              source=self.url, fix=FIX) from None
+        ros = connect_rosbridge(roslibpy, cfg, self.url, FIX)
         self._ros, self._link_up, self._lost_reason = ros, True, None
         ros.on("close", self._on_close)
         ros.on("ready", self._on_ready)
@@ -243,6 +234,21 @@ class JacoRosbridge(Arm):
 
     def _on_ready(self, *_args) -> None:
         self._link_up = True  # roslibpy reconnected and resubscribes by itself
+
+
+def connect_rosbridge(roslibpy: Any, cfg: Any, url: str, fix: str) -> Any:
+    """A connected ``roslibpy.Ros`` to ``cfg.host``:``cfg.port`` (``cfg.transport``, ``cfg.connect_timeout``), or
+    a DriverError naming ``url``; shared by the rosbridge drivers."""
+    try:
+        ros = roslibpy.Ros(cfg.host, cfg.port, transport=cfg.transport)
+    except TypeError:  # roslibpy < 2.1 has only the twisted transport
+        ros = roslibpy.Ros(cfg.host, cfg.port)
+    try:
+        ros.run(timeout=cfg.connect_timeout)
+    except Exception:  # RosTimeoutError, or a socket error from the transport
+        _stop_reconnecting(ros)
+        raise DriverError(f"cannot reach rosbridge at {url} within {cfg.connect_timeout} s", source=url, fix=fix) from None
+    return ros
 
 
 def _stop_reconnecting(ros: Any) -> None:

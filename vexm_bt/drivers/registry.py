@@ -5,7 +5,7 @@ A robot file names one device per role by its ``type:`` key::
     base: {type: p2os, port: /dev/ttyUSB0, limits: {max_linear: 0.5}}
     arm: {type: jaco-rosbridge, host: localhost, port: 9090, robot_name: j2n6s300}
     pan_tilt: {type: ptu46, port: /dev/ttyUSB1}
-    camera: {type: sim}
+    camera: {type: xtion-rosbridge, host: localhost, port: 9090}
 
 Each (role, type) maps to a ``"module:Class"`` string. The entry's other keys fill a config
 dataclass; unknown keys and wrong value types are refused with a one-line
@@ -40,6 +40,8 @@ from vexm_bt.drivers.base import Device
 from vexm_bt.errors import VexmError
 
 ROLES = ("base", "arm", "pan_tilt", "camera")
+EXTRAS = ("map", "truth", "odometry")  # top-level keys that are not devices (see parse_robot_extras)
+ODOMETRY_FRAMES = ("world", "start")
 
 REGISTRY: dict[tuple[str, str], str] = {
     ("base", "sim"): "vexm_bt.sim.drivers:SimBase",
@@ -49,6 +51,7 @@ REGISTRY: dict[tuple[str, str], str] = {
     ("pan_tilt", "sim"): "vexm_bt.sim.drivers:SimPanTilt",
     ("pan_tilt", "ptu46"): "vexm_bt.drivers.ptu46:PTU46",
     ("camera", "sim"): "vexm_bt.sim.drivers:SimCamera",
+    ("camera", "xtion-rosbridge"): "vexm_bt.drivers.xtion_rosbridge:XtionRosbridge",
 }
 
 
@@ -125,10 +128,66 @@ def parse_robot(path: str | Path, registry: Mapping[tuple[str, str], str] | None
     specs: dict[str, DeviceSpec] = {}
     for key, value in _pairs(root, src):
         role = key.value
+        if role in EXTRAS:
+            continue  # not a device: parse_robot_extras reads it
         if role not in ROLES:
-            raise VexmError(f"unknown role '{role}'", source=src, line=_line(key), fix=f"roles are {', '.join(ROLES)}")
+            raise VexmError(f"unknown role '{role}'", source=src, line=_line(key),
+                            fix=f"roles are {', '.join(ROLES)}; other keys: {', '.join(EXTRAS)}")
         specs[role] = _parse_device(role, value, reg, src, _line(key))
     return specs
+
+
+@dataclasses.dataclass
+class TruthSpec:
+    """Where a backend that knows the ground truth publishes it (std_msgs/String JSON over rosbridge)."""
+
+    host: str = "localhost"
+    port: int = 9090
+    topic: str = "/vexm/truth"
+
+
+@dataclasses.dataclass
+class RobotExtras:
+    """A robot file's keys beside its devices.
+
+    ``map``: the lab's map file, relative to the robot file (:mod:`vexm_bt.robot.lab_map`);
+    ``truth``: the ground-truth topic, where the backend offers one (the emulated robot);
+    ``odometry``: ``world`` (the default: the base's odometry frame is the map's) or ``start``
+    (the odometry starts at zero where the map's ``robot_start`` is, as a Pioneer's does at power-on).
+    """
+
+    map: Path | None = None
+    map_line: int | None = None
+    truth: TruthSpec | None = None
+    odometry: str = "world"
+    source: str = ""
+
+
+def parse_robot_extras(path: str | Path) -> RobotExtras:
+    """Read a robot file's ``map``, ``truth`` and ``odometry`` keys (each optional)."""
+    src = str(path)
+    root = _compose(Path(path))
+    out = RobotExtras(source=src)
+    if not isinstance(root, MappingNode):
+        return out  # parse_robot says what is wrong
+    for key, value in _pairs(root, src):
+        if key.value == "map":
+            if not isinstance(value, ScalarNode) or not str(value.value).strip():
+                raise VexmError("map must be a file path", source=src, line=_line(value), fix="write 'map: lab_map.yaml' (relative to this file)")
+            out.map = (Path(path).parent / str(value.value)).resolve()
+            out.map_line = _line(value)
+        elif key.value == "truth":
+            if not isinstance(value, MappingNode):
+                raise VexmError("truth must be a mapping", source=src, line=_line(value),
+                                fix="write 'truth: {host: localhost, port: 9090, topic: /vexm/truth}'")
+            out.truth = _build(TruthSpec, _pairs(value, src), _line(key), "truth", src)
+        elif key.value == "odometry":
+            text = value.value if isinstance(value, ScalarNode) else None
+            if text not in ODOMETRY_FRAMES:
+                raise VexmError(f"odometry must be one of {', '.join(ODOMETRY_FRAMES)}, got {text!r}", source=src,
+                                line=_line(value), fix="world: odometry is the map's frame; start: it starts at the map's robot_start")
+            out.odometry = text
+    return out
 
 
 def resolve(target: str, *, source: str | None = None, line: int | None = None) -> type:

@@ -8,7 +8,8 @@ from ``scenes/lab.yaml``), ``scene`` (building it in pybullet, moving things, ho
 (relations from the 3-D state), ``faults``, ``lab`` (what actions work with, phase
 sequencing), ``actions`` (the lab actions as driver goals), ``search`` (the scripted scan),
 ``dataset`` and ``view``. The world the executive talks to is
-:class:`vexm_bt.worlds.sim.SimWorld`.
+:class:`vexm_bt.worlds.sim.SimWorld`; ``serve`` runs the lab in real time behind the real
+robot's protocols (``vexm sim serve``) and ``lab_map_export`` writes its map for such a robot.
 """
 
 import contextlib as _contextlib

@@ -15,32 +15,14 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from vexm_bt.atoms import Atom
+from vexm_bt.robot.body import NEUTRAL_TILT
+from vexm_bt.robot.skills import SIGNATURES  # the lab domain's parameter lists, shared with the robot's skills
 from vexm_bt.sim import robot as rb
 from vexm_bt.sim.drivers import FRONT_PITCHES, TOP_PITCHES
 from vexm_bt.sim.geometry import wrap
 from vexm_bt.sim.lab import ActionGoal, Lab, Phase, Timed
 from vexm_bt.sim.truth import CLOSE, HANDS_CLOSE
 
-# the lab domain's parameter lists (domains/pddl/lab/domain.pddl)
-SIGNATURES: dict[str, tuple[str, ...]] = {
-    "approach": ("r", "from", "to"),
-    "turn": ("r", "l"),
-    "look-down": ("r", "x", "s"),
-    "look-in": ("r", "x", "c"),
-    "localize": ("r", "p"),
-    "raise-arm": ("r", "h", "p", "ph"),
-    "lower-arm": ("r", "h", "p", "ph"),
-    "grasp": ("r", "h", "x", "s"),
-    "lift": ("r", "h", "x", "c"),
-    "place": ("r", "h", "x", "s"),
-    "dispose": ("r", "h", "x", "c"),
-    "hand-over": ("r", "h", "x", "p", "ph"),
-    "open": ("r", "h", "c"),
-    "close": ("r", "h", "c"),
-    "push": ("r", "h", "d"),
-}
-
-NEUTRAL_TILT = math.radians(-20)
 LOCALIZE_RANGE = 3.0  # m: the person detector's range
 
 

@@ -28,6 +28,7 @@ from vexm_bt.drivers.base import (
     Pose2D,
 )
 from vexm_bt.drivers.goals import DoneGoal, GoalHandle
+from vexm_bt.robot.body import FRONT_PITCHES, TOP_PITCHES, from_jaco, inside_base, solve_reach, to_jaco  # noqa: F401
 from vexm_bt.sim import robot as rb
 from vexm_bt.sim.geometry import wrap
 from vexm_bt.sim.render import CameraModel, render, sensor_depth
@@ -230,18 +231,6 @@ class _JointMove(_Motion):
         return frac >= 1.0
 
 
-def to_jaco(q: Sequence[float]) -> tuple[float, ...]:
-    return tuple(a + o for a, o in zip(q, rb.JACO_OFFSET))
-
-
-def from_jaco(q: Sequence[float]) -> tuple[float, ...]:
-    return tuple(a - o for a, o in zip(q, rb.JACO_OFFSET))
-
-
-TOP_PITCHES = (math.pi, 5 * math.pi / 6, 3 * math.pi / 4, 2 * math.pi / 3, math.pi / 2)
-FRONT_PITCHES = (math.pi / 2, 7 * math.pi / 12, 2 * math.pi / 3, 3 * math.pi / 4)
-
-
 class SimArm(_Device, Arm):
     """The Jaco 2 with its three-finger hand. Joint goals are in Jaco's convention (radians)."""
 
@@ -260,33 +249,12 @@ class SimArm(_Device, Arm):
         return _JointMove(self, self.scene.robot.arm, self._set, from_jaco(joints), self.limits.max_joint_speed, "move_joints")
 
     def check_cartesian(self, xyz: tuple[float, float, float]) -> str | None:
-        why = super().check_cartesian(xyz)
-        if why:
-            return why
         # the arm's base frame is the shoulder; keep the hand out of the robot's own body
-        x, y, z = xyz[0] + rb.SHOULDER[0], xyz[1] + rb.SHOULDER[1], xyz[2] + rb.SHOULDER[2]
-        if abs(x) < rb.HALF_LENGTH + 0.02 and abs(y) < rb.HALF_WIDTH + 0.02 and z < 0.3:
-            return f"point {tuple(round(v, 3) for v in xyz)} inside the robot's base"
-        return None
+        return super().check_cartesian(xyz) or inside_base(xyz)
 
     def solve(self, xyz_base: np.ndarray, pitches: Sequence[float], clamp: bool = False) -> tuple[tuple[float, ...] | None, str]:
         """Internal joint angles reaching a point of the robot's base frame, trying hand pitches in order."""
-        shoulder = np.array(rb.SHOULDER)
-        why = self.check_cartesian(tuple(float(v) for v in xyz_base - shoulder))
-        if why and not clamp:
-            return None, why
-        last = "no joint solution"
-        for pitch in pitches:
-            sol = rb.solve_arm(xyz_base, pitch, clamp=clamp)
-            if sol is None:
-                last = f"point {tuple(round(float(v), 3) for v in xyz_base - shoulder)} out of the arm's reach"
-                continue
-            why = self.check_joints(to_jaco(sol.joints))
-            if why:
-                last = why
-                continue
-            return sol.joints, ""
-        return None, last
+        return solve_reach(self, xyz_base, pitches, clamp)
 
     def move_cartesian(self, xyz: tuple[float, float, float]) -> GoalHandle:
         target = np.array(xyz, dtype=float) + np.array(rb.SHOULDER)

@@ -15,7 +15,9 @@ from collections.abc import Callable, Iterable
 import numpy as np
 
 from vexm_bt.atoms import Atom
-from vexm_bt.drivers.goals import GoalHandle, GoalStatus
+from vexm_bt.drivers.goals import GoalHandle, Phase
+from vexm_bt.drivers.goals import PhasedGoal as ActionGoal  # noqa: F401  (the lab actions' name for it)
+from vexm_bt.robot.stances import STEP_CLOSER, footprint_free, nearest_stance
 from vexm_bt.sim import robot as rb
 from vexm_bt.sim.drivers import TOP_PITCHES, SimRig
 from vexm_bt.sim.faults import fault_record
@@ -27,49 +29,9 @@ from vexm_bt.sim.shapes import parts_extent
 from vexm_bt.sim.truth import FLOOR_REACH, Truth
 from vexm_bt.worlds.base import FaultRecord
 
-Phase = Callable[[], "GoalHandle | str | None"]
 SIDEWAYS = (math.radians(70), math.radians(150))  # bearings off the heading where a slipped object lands
-STEP_CLOSER = 1.0  # m: how far a grasp may move the base to reach (further is the approach action's job)
 GRIP_CLEARANCE = 0.003  # m: how far above the arm's workspace floor the grasp point stays
 LANDING_SLACK = 0.2  # m: what a dropped thing may tumble or roll from its spot and still be picked up
-
-
-class ActionGoal(GoalHandle):
-    """A lab action in flight: its phases run in order; each poll advances one driver goal by one slice."""
-
-    def __init__(self, name: str, phases: list[Phase]):
-        super().__init__(name)
-        self.phases = phases
-        self.index = 0
-        self.current: GoalHandle | None = None
-
-    @property
-    def feedback(self) -> str:
-        what = self.current.name if self.current else "starting"
-        return f"{self.name}: phase {min(self.index, len(self.phases))}/{len(self.phases)} ({what})"
-
-    def _poll(self) -> None:
-        while self.current is None:
-            if self.index >= len(self.phases):
-                self.succeed()
-                return
-            out = self.phases[self.index]()
-            self.index += 1
-            if isinstance(out, str):
-                self.fail(out)
-                return
-            self.current = out
-        status = self.current.poll()
-        if status is GoalStatus.SUCCEEDED:
-            self.current = None
-            if self.index >= len(self.phases):
-                self.succeed()
-        elif status.done:
-            self.fail(f"{self.current.name}: {self.current.reason}")
-
-    def _cancel(self) -> None:
-        if self.current is not None:
-            self.current.cancel()
 
 
 class Timed(GoalHandle):
@@ -204,40 +166,16 @@ class Lab:
 
     def free_pose(self, x: float, y: float, yaw: float) -> bool:
         """Whether the robot can stand there: inside the room, clear of furniture and the person."""
-        fp = Rect(x, y, rb.HALF_LENGTH + 0.03, rb.HALF_WIDTH + 0.03, yaw)
-        room = self.scene.layout.room_rect.grown(-0.05)
-        if not all(room.contains(cx, cy) for cx, cy in fp.corners()):
-            return False
-        return not any(rect_overlap(fp, o) for o in [*self.obstacles(), self.scene.person.rect])
+        return footprint_free(x, y, yaw, [*self.obstacles(), self.scene.person.rect], self.scene.layout.room_rect)
 
     def pose_to_reach(self, point, pitches, max_move: float = STEP_CLOSER) -> tuple[float, float, float] | None:
-        """The nearest stance, at most ``max_move`` away, from which the hand reaches ``point``, facing it.
-
-        Stances stand off the point by what the arm reaches at a table's height first; where
-        none of those will do (the floor is reached only nearer in, furniture or a wall in the
-        way), a closer-meshed ring of nearer stances.
-        """
-        for dists, headings in ((0.5, 0.6, 0.42), 16), ((0.5, 0.42, 0.34, 0.27), 36):
-            pose = self._nearest_stance(point, pitches, max_move, dists, headings)
-            if pose is not None:
-                return pose
-        return None
-
-    def _nearest_stance(self, point, pitches, max_move: float, dists, headings: int) -> tuple[float, float, float] | None:
+        """The nearest stance, at most ``max_move`` away, from which the hand reaches ``point``, facing it
+        (see :func:`vexm_bt.robot.stances.nearest_stance`)."""
         body = self.scene.robot
-        best, best_cost = None, math.inf
-        for dist in dists:
-            for k in range(headings):
-                a = 2 * math.pi * k / headings
-                x, y = point[0] - (dist + rb.SHOULDER[0]) * math.cos(a), point[1] - (dist + rb.SHOULDER[0]) * math.sin(a)
-                move = math.hypot(x - body.x, y - body.y)
-                cost = move + 0.2 * abs(wrap(a - body.yaw))
-                if move > max_move or cost >= best_cost:
-                    continue
-                if not self.free_pose(x, y, a) or not self.reachable(point, pitches, (x, y, a)):
-                    continue
-                best, best_cost = (x, y, a), cost
-        return best
+
+        def allowed(x: float, y: float, a: float) -> bool:
+            return self.free_pose(x, y, a) and self.reachable(point, pitches, (x, y, a))
+        return nearest_stance(point, (body.x, body.y, body.yaw), allowed, max_move)
 
     def can_pick_up(self, x: float, y: float, slack: float = 0.0) -> bool:
         """Whether a thing lying on the floor at (x, y) is one a grasp picks up from here (stepping closer if need be).

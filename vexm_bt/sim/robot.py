@@ -9,11 +9,32 @@ pitch, joint 6 its roll (joint 4 stays at 0).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
 
+# the body's dimensions, the arm's kinematics and the head's geometry are shared with the robot's skills
+from vexm_bt.robot.body import (  # noqa: F401  (re-exported: the simulator's modules read them from here)
+    ARM_MOUNT,
+    CAMERA_OFFSET,
+    FINGER_CLOSED,
+    FINGER_OPEN,
+    HALF_LENGTH,
+    HALF_WIDTH,
+    J6_TO_TCP,
+    JACO_OFFSET,
+    L1,
+    L2,
+    L_HAND,
+    PAN_MOUNT,
+    SHOULDER,
+    STOW,
+    TILT_HEIGHT,
+    WRIST_TO_J6,
+    ArmSolution,
+    head_angles,
+    solve_arm,
+)
 from vexm_bt.sim.geometry import Rect, yaw_quat
 from vexm_bt.sim.shapes import LinkSpec, box, build_articulated, cyl, sphere
 
@@ -22,23 +43,6 @@ ARM = (0, 1, 2, 3, 4, 5)
 HAND = 5
 FINGERS = (6, 7, 8)
 PAN, TILT, CAMERA = 9, 10, 11
-
-# dimensions (metres): P3-DX footprint 0.455 x 0.381; Jaco 2 reach 0.9 m
-HALF_LENGTH, HALF_WIDTH = 0.2275, 0.1905
-ARM_MOUNT = (0.15, -0.14, 0.55)  # on a column at the deck's front right: table tops in easy reach
-SHOULDER = (ARM_MOUNT[0], ARM_MOUNT[1], ARM_MOUNT[2] + 0.16)  # joint 2, the arm's base frame for Cartesian goals
-L1, L2 = 0.41, 0.31  # upper arm, elbow to wrist pitch
-WRIST_TO_J6, J6_TO_TCP = 0.08, 0.10
-L_HAND = WRIST_TO_J6 + J6_TO_TCP
-PAN_MOUNT = (-0.15, 0.0, 1.12)
-TILT_HEIGHT = 0.07
-CAMERA_OFFSET = (0.04, 0.0, 0.05)  # optical centre in the tilt frame
-
-# the drivers speak Jaco's joint convention; internally 0 means "straight" for joints 2 and 3
-JACO_OFFSET = (0.0, math.pi, math.pi, 0.0, 0.0, 0.0)
-# internal angles: folded down the robot's right side, out of the camera's forward view, hand down
-STOW = (-math.pi / 2, 0.2, 2.75, 0.0, math.pi - 2.95, 0.0)
-FINGER_OPEN, FINGER_CLOSED = 0.0, 0.55
 
 _RED, _BLACK, _GREY, _DARK = (0.75, 0.1, 0.08), (0.08, 0.08, 0.08), (0.55, 0.55, 0.58), (0.22, 0.22, 0.25)
 
@@ -76,40 +80,6 @@ def _base_parts() -> list:
         box((0.025, 0.025, 0.425), (PAN_MOUNT[0], 0, 0.27 + 0.425), _GREY),
         box((0.05, 0.05, (ARM_MOUNT[2] - 0.27) / 2), (ARM_MOUNT[0], ARM_MOUNT[1], (ARM_MOUNT[2] + 0.27) / 2), _DARK),
     ]
-
-
-@dataclasses.dataclass
-class ArmSolution:
-    joints: tuple[float, ...]  # internal angles
-    error: float  # how far the hand ends from the requested point (m), > 0 when clamped to reach
-
-
-def solve_arm(target: np.ndarray, pitch: float, roll: float = 0.0, clamp: bool = False) -> ArmSolution | None:
-    """Joint angles putting the hand's grasp point at ``target`` (robot base frame).
-
-    ``pitch`` is the hand's direction measured from straight up: pi points it down (a
-    top grasp), pi/2 straight ahead. With ``clamp`` an unreachable point gives the pose
-    reaching furthest towards it; otherwise None.
-    """
-    sx, sy, sz = SHOULDER
-    dx, dy = float(target[0]) - sx, float(target[1]) - sy
-    yaw = math.atan2(dy, dx) if math.hypot(dx, dy) > 1e-6 else 0.0
-    r, z = math.hypot(dx, dy), float(target[2]) - sz
-    wr, wz = r - L_HAND * math.sin(pitch), z - L_HAND * math.cos(pitch)
-    dist = math.hypot(wr, wz)
-    error = 0.0
-    reach = L1 + L2 - 1e-4
-    if dist > reach or dist < abs(L1 - L2) + 1e-4:
-        if not clamp:
-            return None
-        scale = min(max(dist, abs(L1 - L2) + 1e-4), reach) / max(dist, 1e-9)
-        error = abs(dist - dist * scale)
-        wr, wz, dist = wr * scale, wz * scale, dist * scale
-    c3 = (dist**2 - L1**2 - L2**2) / (2 * L1 * L2)
-    q3 = math.acos(max(-1.0, min(1.0, c3)))  # elbow up: bend forwards
-    q2 = math.atan2(wr, wz) - math.atan2(L2 * math.sin(q3), L1 + L2 * math.cos(q3))
-    q5 = pitch - q2 - q3
-    return ArmSolution((yaw, q2, q3, 0.0, q5, roll), error)
 
 
 class RobotBody:
@@ -184,10 +154,4 @@ class RobotBody:
 
     def head_angles_to(self, point) -> tuple[float, float]:
         """Pan and tilt that put a world point on the optical axis."""
-        b = self.to_base(point)
-        dx, dy = b[0] - PAN_MOUNT[0], b[1] - PAN_MOUNT[1]
-        pan = math.atan2(dy, dx)
-        d, dz = math.hypot(dx, dy) - CAMERA_OFFSET[0], b[2] - (PAN_MOUNT[2] + TILT_HEIGHT)
-        rng = math.hypot(d, dz)
-        tilt = math.atan2(dz, d) - math.asin(min(1.0, CAMERA_OFFSET[2] / max(rng, 1e-6)))
-        return pan, tilt
+        return head_angles(self.to_base(point))

@@ -12,18 +12,11 @@ import math
 from collections.abc import Callable
 
 from vexm_bt.atoms import Atom
+from vexm_bt.robot.search import SWEEP, TURN  # the scan's script, shared with the robot's  # noqa: F401
 from vexm_bt.sim.geometry import wrap
 from vexm_bt.worlds.base import SearchHandle
 
 _D = math.radians
-# (egocentric action, pan, tilt) for one heading of the base
-SWEEP: tuple[tuple[str, float, float], ...] = (
-    ("look-down", 0.0, _D(-40)), ("look-left", _D(45), _D(-40)), ("look-left", _D(90), _D(-40)),
-    ("look-right", _D(-45), _D(-40)), ("look-right", _D(-90), _D(-40)), ("look-up", _D(-90), _D(-12)),
-    ("look-left", _D(-45), _D(-12)), ("look-left", 0.0, _D(-12)), ("look-left", _D(45), _D(-12)),
-    ("look-left", _D(90), _D(-12)),
-)
-TURN = _D(120)
 
 
 class SimSearch(SearchHandle):

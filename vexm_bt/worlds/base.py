@@ -55,7 +55,7 @@ class SearchHandle(GoalHandle):
 
 
 class World(abc.ABC):
-    """What the tree's leaves call. Subclasses: symbolic, sim, hw."""
+    """What the tree's leaves call. Subclasses: symbolic, sim, robot (vexm_bt.robot.world)."""
 
     name: str = "world"
 
@@ -74,6 +74,11 @@ class World(abc.ABC):
         """``sense`` for a check, told which atoms the check expects to hold (a world that looks can look
         harder for those); by default just ``sense``."""
         return self.sense(atoms)
+
+    def look(self, atoms: Sequence[Atom], expected: Sequence[bool]) -> GoalHandle | None:
+        """What a check must do before it can answer (turn the head, wait for a view newer than the last
+        action): a goal the check polls, RUNNING meanwhile, then ``check``; None (the default) to answer at once."""
+        return None
 
     @abc.abstractmethod
     def search(self, target: str, budget: int) -> SearchHandle:

@@ -1,0 +1,445 @@
+"""The lab's skills over the driver interfaces, against small fake devices and a hand-written map."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.emulators.fake_robot import FakeArm, FakeBase, FakePanTilt
+from vexm_bt.atoms import Atom
+from vexm_bt.drivers.goals import GoalStatus
+from vexm_bt.errors import VexmError
+from vexm_bt.planning.steps import ActionKind, Step
+from vexm_bt.robot import body
+from vexm_bt.robot.lab_map import load_map
+from vexm_bt.robot.rig import RobotRig
+from vexm_bt.robot.truth import StaticTruth, parse_truth
+from vexm_bt.robot.world import RobotWorld
+
+MAP = Path(__file__).parent / "fixtures" / "lab_map.yaml"
+TABLE_STANCE = (-0.3, 0.15, math.pi / 2)
+CUP = (-0.3, 0.8, 0.7975)  # on the table's front band, 9.5 cm tall
+
+
+def make(pose=(-1.8, -2.3, math.pi / 2), atoms=(), poses=None, arm=None):
+    truth = StaticTruth(atoms, poses or {})
+    rig = RobotRig({"base": FakeBase(*pose), "arm": arm or FakeArm(), "pan_tilt": FakePanTilt()}, load_map(MAP), truth)
+    rig.connect()
+    world = RobotWorld(rig)
+    world.robot.settle_s = world.robot.edge_dwell_s = 0.0
+    return world, truth
+
+
+def step(action: str, *args: str) -> Step:
+    return Step(action=action, args=tuple(args), kind=ActionKind.EGOCENTRIC, primal=args[-1], pre=(), post=())
+
+
+def run(handle, polls: int = 2000) -> GoalStatus:
+    for _ in range(polls):
+        status = handle.poll()
+        if status.done:
+            return status
+    raise AssertionError(f"{handle.name} still running after {polls} polls")
+
+
+# ---------------------------------------------------------------- the map
+
+
+def test_map_fixture_loads():
+    m = load_map(MAP)
+    assert set(m.landmarks) >= {"table", "shelf", "toolbox", "door", "floor", "chair", "tvmonitor"}
+    assert m.landmarks["toolbox"].inner is not None and m.landmarks["toolbox"].openable
+    assert m.landmarks["table"].place_zones()[0].z == pytest.approx(0.75)
+    assert m.support_under(-0.3, 0.8, 0.8) == ("table", 0.75)
+    assert m.person.approach_pose() == pytest.approx((1.5, -2.05, math.pi / 2), abs=1e-3)
+
+
+@pytest.mark.parametrize(("text", "line", "words"), [
+    ("robot_start: [0, 0]\nlandmarks: {}\n", 1, "robot_start must be a list of 3 numbers"),
+    ("robot_start: [0, 0, 0]\nlandmarks:\n  table:\n    pose: [0, 0, 0]\n    half: [0.5, 0.3]\n", 3, "needs 'height'"),
+    ("robot_start: [0, 0, 0]\nlandmarks:\n  t:\n    pose: [0, 0, x]\n    half: [1, 1]\n    height: 1\n    approach: [0, 0, 0]\n"
+     "    look: [0, 0, 0]\n", 4, "pose[2] must be a number"),
+    ("robot_start: [0, 0, 0]\nlandmarks: {}\ncolour: red\n", 3, "unknown key 'colour'"),
+    ("robot_start: [0, 0, 0\n", None, "bad YAML"),
+])
+def test_map_errors_name_file_and_line(tmp_path, text, line, words):
+    path = tmp_path / "m.yaml"
+    path.write_text(text)
+    with pytest.raises(VexmError) as err:
+        load_map(path)
+    assert words in err.value.message
+    assert err.value.source == str(path)
+    if line is not None:
+        assert err.value.line == line
+
+
+def test_truth_message_parses():
+    snap = parse_truth('{"stamp": 3.5, "atoms": ["(on cup table)"], "poses": {"cup": [1, 2, 3], "person_hand": [0, 0, 1]}}')
+    assert snap.atoms == {Atom("on", ("cup", "table"))}
+    assert snap.pose("hand") == pytest.approx([0, 0, 1])
+    with pytest.raises(ValueError):
+        parse_truth("not json")
+
+
+# ---------------------------------------------------------------- egocentric skills
+
+
+def test_approach_stows_drives_through_move_relative_and_looks():
+    world, _ = make()
+    h = world.start(step("approach", "robot", "door", "table"))
+    assert run(h) is GoalStatus.SUCCEEDED, h.reason
+    x, y, yaw = world.rig.localizer.pose()
+    assert (x, y) == pytest.approx(TABLE_STANCE[:2], abs=0.03)
+    assert yaw == pytest.approx(TABLE_STANCE[2], abs=0.03)
+    base, head = world.rig.devices.base, world.rig.devices.head
+    assert base.moves, "the base moved only through move_relative"
+    assert all(abs(f) <= base.limits.max_distance for f, _ in base.moves)
+    # the last head move points at the table's look point
+    pan, tilt = head.moves[-1]
+    expect = body.head_angles(body.to_base(world.rig.localizer.pose(), (-0.3, 0.85, 0.75)))
+    assert (pan, tilt) == pytest.approx(expect, abs=1e-6)
+
+
+def test_approach_the_person_uses_where_they_were_seen():
+    world, truth = make(pose=(0.0, -1.0, 0.0), poses={"person": [1.0, -2.0, 0.9], "hand": [1.0, -1.7, 1.0]})
+    truth.set(["(found robot person)"])
+    world.sense([Atom("found", ("robot", "person"))])  # seen: remembered where they are now
+    h = world.start(step("approach", "robot", "table", "person"))
+    assert run(h) is GoalStatus.SUCCEEDED, h.reason
+    x, y, _ = world.rig.localizer.pose()
+    assert math.dist((x, y), (1.0, -2.0)) == pytest.approx(0.85, abs=0.05)
+
+
+def test_unknown_landmark_fails_with_a_reason():
+    world, _ = make()
+    h = world.start(step("approach", "robot", "door", "kitchen"))
+    assert run(h) is GoalStatus.FAILED
+    assert "no landmark 'kitchen'" in h.reason
+
+
+def test_cancel_stops_the_base():
+    world, _ = make()
+    base = world.rig.devices.base
+    base.polls = 50  # a long move
+    h = world.start(step("approach", "robot", "door", "table"))
+    for _ in range(10):
+        h.poll()
+    before = base.stops
+    h.cancel()
+    assert h.status is GoalStatus.CANCELLED
+    assert base.stops > before
+
+
+# ---------------------------------------------------------------- supply skills
+
+
+def test_grasp_from_the_table_then_place_it_back():
+    atoms = ["(on cup table)", "(found robot cup)", "(free robot robothand)"]
+    world, truth = make(pose=TABLE_STANCE, atoms=atoms, poses={"cup": CUP})
+    arm = world.rig.devices.arm
+    h = world.start(step("grasp", "robot", "robothand", "cup", "table"))
+    assert run(h) is GoalStatus.SUCCEEDED, h.reason
+    hands = [c[1] for c in arm.commands if c[0] == "hand"]
+    assert hands == [False, True]
+    assert body.stowed(arm.joints)
+    assert world.robot.memory.held == "cup"
+    assert world.robot.memory.hold_height == pytest.approx(0.095 - 0.04, abs=1e-3)
+    # the grasp reached the cup's top: the joints sent put the hand there
+    reach = [c[1] for c in arm.commands if c[0] == "joints"][1]
+    q = body.from_jaco(reach)
+    assert _tcp(world, q) == pytest.approx([CUP[0], CUP[1], 0.75 + 0.095 - 0.04], abs=1e-3)
+
+    truth.set(["(holding robot cup)", "(found robot table)"], {})
+    h = world.start(step("place", "robot", "robothand", "cup", "table"))
+    assert run(h) is GoalStatus.SUCCEEDED, h.reason
+    assert [c[1] for c in arm.commands if c[0] == "hand"][-1] is False
+    assert world.robot.memory.held is None
+
+
+def _tcp(world, q):
+    """Forward kinematics of the internal joints, in the world (to check what was sent)."""
+    yaw, q2, q3, _, q5, _ = q
+    r = body.L1 * math.sin(q2) + body.L2 * math.sin(q2 + q3) + body.L_HAND * math.sin(q2 + q3 + q5)
+    z = body.L1 * math.cos(q2) + body.L2 * math.cos(q2 + q3) + body.L_HAND * math.cos(q2 + q3 + q5)
+    local = (body.SHOULDER[0] + r * math.cos(yaw), body.SHOULDER[1] + r * math.sin(yaw), body.SHOULDER[2] + z)
+    return body.to_world(world.rig.localizer.pose(), local)
+
+
+def test_grasp_without_a_pose_fails_with_the_reason():
+    world, _ = make(pose=TABLE_STANCE, atoms=["(on cup table)", "(found robot cup)"])
+    h = world.start(step("grasp", "robot", "robothand", "cup", "table"))
+    assert run(h) is GoalStatus.FAILED
+    assert "no pose for cup" in h.reason
+
+
+def test_grasp_of_a_thing_out_of_view_fails():
+    world, _ = make(pose=TABLE_STANCE, atoms=["(on cup table)"], poses={"cup": CUP})
+    h = world.start(step("grasp", "robot", "robothand", "cup", "table"))
+    assert run(h) is GoalStatus.FAILED
+    assert "not in view" in h.reason
+
+
+def test_grasp_steps_closer_when_out_of_reach():
+    atoms = ["(on cup table)", "(found robot cup)"]
+    world, _ = make(pose=(-0.3, -0.35, math.pi / 2), atoms=atoms, poses={"cup": CUP})  # half a metre short
+    h = world.start(step("grasp", "robot", "robothand", "cup", "table"))
+    assert run(h) is GoalStatus.SUCCEEDED, h.reason
+    x, y, _ = world.rig.localizer.pose()
+    assert y > -0.3
+
+
+def test_raise_arm_needs_the_hand_and_hand_over_lets_go():
+    world, truth = make(pose=(1.5, -2.05, math.pi / 2), atoms=["(holding robot cup)"], poses={"person": [1.5, -1.2, 0.9]})
+    h = world.start(step("raise-arm", "robot", "robothand", "person", "hand"))
+    assert run(h) is GoalStatus.FAILED and "no pose for the person's hand" in h.reason
+    truth.set(["(holding robot cup)"], {"person": [1.5, -1.2, 0.9], "hand": [1.45, -1.45, 1.0]})
+    h = world.start(step("raise-arm", "robot", "robothand", "person", "hand"))
+    assert run(h) is GoalStatus.SUCCEEDED, h.reason
+    h = world.start(step("hand-over", "robot", "robothand", "cup", "person", "hand"))
+    assert run(h) is GoalStatus.SUCCEEDED, h.reason
+    assert world.rig.devices.arm.commands[-2] == ("hand", False) or ("hand", False) in world.rig.devices.arm.commands
+
+
+def test_open_the_toolbox_sweeps_the_lid_edge_upwards():
+    world, _ = make(pose=(-2.2, 0.4, math.pi / 2), atoms=["(free robot robothand)"])
+    arm = world.rig.devices.arm
+    h = world.start(step("open", "robot", "robothand", "toolbox"))
+    assert run(h) is GoalStatus.SUCCEEDED, h.reason
+    heights = [_tcp(world, body.from_jaco(c[1]))[2] for c in arm.commands if c[0] == "joints"][:-1]  # the last one stows
+    assert len(heights) == 5 and heights[-1] > heights[0] + 0.15
+
+
+def test_a_lid_that_swung_while_held_is_not_carried_round():
+    world, truth = make(pose=(-2.2, 0.4, math.pi / 2), atoms=["(free robot robothand)", "(clear toolbox)"])
+    arm = world.rig.devices.arm
+    h = world.start(step("open", "robot", "robothand", "toolbox"))
+    assert run(h) is GoalStatus.SUCCEEDED, h.reason
+    assert len([c for c in arm.commands if c[0] == "joints"]) == 2  # to the edge, then stow
+
+
+def test_every_action_has_a_skill():
+    from vexm_bt.robot.skills import SIGNATURES
+
+    domain = (Path(__file__).parents[1] / "domains" / "pddl" / "lab" / "domain.pddl").read_text()
+    for action in SIGNATURES:
+        assert f"(:action {action}" in domain
+
+
+# ---------------------------------------------------------------- the world
+
+
+def test_checks_wait_for_a_fresh_view_and_read_the_truth():
+    world, truth = make(atoms=["(closeto robot door)"])
+    look = world.look([Atom("closeto", ("robot", "door"))], [True])
+    assert look.poll() is GoalStatus.RUNNING  # nothing newer than the look yet
+    truth.set(["(closeto robot door)"])
+    assert look.poll() is GoalStatus.SUCCEEDED
+    assert world.check([Atom("closeto", ("robot", "door")), Atom("on", ("cup", "table"))], [True, True]) == [1.0, 0.0]
+
+
+def test_search_turns_the_head_until_the_target_is_seen():
+    world, truth = make(atoms=[])
+    s = world.search("cup", 30)
+    for _ in range(30):
+        s.poll()
+        truth.set([])
+    assert s.status is GoalStatus.RUNNING and s.steps >= 1
+    assert world.rig.devices.head.moves
+    truth.set(["(found robot cup)", "(on cup table)"])
+    for _ in range(20):
+        if s.poll().done:
+            break
+        truth.set(["(found robot cup)", "(on cup table)"])
+    assert s.status is GoalStatus.SUCCEEDED
+    assert s.perceived[Atom("on", ("cup", "table"))] == 1.0
+
+
+def test_initial_state_is_static_facts_and_perception():
+    world, _ = make(atoms=["(closeto robot door)", "(on cup table)"])
+    init = world.initial_atoms()
+    assert {Atom("hashand", ("robot", "robothand")), Atom("armstowed", ("robot",)), Atom("on", ("cup", "table"))} <= init
+
+
+def test_close_stops_every_device():
+    world, _ = make()
+    devs = world.rig.devices
+    world.close()
+    assert devs.base.stops >= 1 and devs.arm.stops >= 1 and devs.head.stops >= 1
+    assert not devs.base.is_connected
+
+
+def test_a_lost_device_is_named():
+    world, _ = make()
+    world.rig.devices.head.disconnect()
+    assert world.health().startswith("pan_tilt")
+
+
+def test_the_robot_package_imports_no_simulator():
+    code = textwrap.dedent("""
+        import sys
+        import vexm_bt.robot.world, vexm_bt.robot.rig, vexm_bt.robot.skills, vexm_bt.robot.run, vexm_bt.robot.head
+        bad = sorted(m for m in sys.modules if m.startswith("vexm_bt.sim") or m == "pybullet")
+        print(bad)
+        sys.exit(1 if bad else 0)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=Path(__file__).parents[1])
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_geometry_is_shared_with_the_simulator():
+    pytest.importorskip("pybullet")
+    from vexm_bt.sim import drivers, robot
+
+    assert robot.solve_arm is body.solve_arm and drivers.TOP_PITCHES is body.TOP_PITCHES
+    np.testing.assert_allclose(robot.STOW, body.STOW)
+
+
+def test_odometry_that_starts_at_zero_is_placed_at_the_maps_start():
+    from vexm_bt.robot.motion import Localizer
+
+    base = FakeBase(0.0, 0.0, 0.0)
+    where = Localizer(base)
+    where.calibrate(load_map(MAP).robot_start)
+    assert where.pose() == pytest.approx((-1.8, -2.3, 1.5708), abs=1e-6)
+    base.pose = type(base.pose)(1.0, 0.0, 0.0)  # a metre ahead in odometry: north in the world
+    assert where.pose() == pytest.approx((-1.8, -1.3, 1.5708), abs=1e-4)
+
+
+def test_robot_file_extras_are_read(tmp_path):
+    from vexm_bt.drivers.registry import parse_robot, parse_robot_extras
+
+    path = tmp_path / "r.yaml"
+    path.write_text("base: {type: p2os}\nmap: m.yaml\ntruth: {host: h, port: 1, topic: /t}\nodometry: start\n")
+    extras = parse_robot_extras(path)
+    assert extras.map == (tmp_path / "m.yaml").resolve() and extras.map_line == 2
+    assert (extras.truth.host, extras.truth.port, extras.truth.topic) == ("h", 1, "/t") and extras.odometry == "start"
+    assert set(parse_robot(path)) == {"base"}
+    path.write_text("base: {type: p2os}\ntruth: {host: h, prt: 1}\n")
+    with pytest.raises(VexmError) as err:
+        parse_robot_extras(path)
+    assert err.value.line == 2 and "prt" in err.value.message
+
+
+def test_camera_pose_matches_the_simulated_head():
+    pytest.importorskip("pybullet")
+    import pybullet as pb
+
+    from vexm_bt.robot.head import camera_pose
+    from vexm_bt.sim.robot import RobotBody
+
+    client = pb.connect(pb.DIRECT)
+    try:
+        class _PB:
+            def __getattr__(self, name):
+                fn = getattr(pb, name)
+                return lambda *a, **k: fn(*a, physicsClientId=client, **k)
+
+        robot = RobotBody(_PB(), 0.4, -0.2, 0.7)
+        for pan, tilt in ((0.0, -0.35), (0.8, 0.2), (-1.2, -0.6)):
+            robot.set_head(pan, tilt)
+            eye, fwd, up = robot.camera_pose()
+            mine = camera_pose((0.4, -0.2, 0.7), pan, tilt)
+            np.testing.assert_allclose(mine[0], eye, atol=1e-6)
+            np.testing.assert_allclose(mine[1], fwd, atol=1e-6)
+            np.testing.assert_allclose(mine[2], up, atol=1e-6)
+    finally:
+        pb.disconnect(client)
+
+
+def test_a_box_back_projects_to_the_point_it_shows():
+    from vexm_bt.drivers.base import Frame, Intrinsics
+    from vexm_bt.robot.head import box_point, camera_pose
+
+    k = Intrinsics.from_fov(320, 240, 58, 45)
+    eye, fwd, up = camera_pose((0.0, 0.0, 0.0), 0.0, -0.4)
+    target = eye + 1.5 * fwd + 0.2 * np.cross(fwd, up) + 0.1 * up  # 1.5 m along the axis, right and up of it
+    depth = np.zeros((240, 320), np.float32)
+    u = k.cx + 0.2 / 1.5 * k.fx
+    v = k.cy - 0.1 / 1.5 * k.fy
+    depth[int(v) - 3:int(v) + 4, int(u) - 3:int(u) + 4] = 1.5
+    frame = Frame(np.zeros((240, 320, 3), np.uint8), depth, k, 0.0)
+    point = box_point(frame, (u - 4, v - 4, u + 4, v + 4), eye, fwd, up)
+    np.testing.assert_allclose(point, target, atol=0.01)
+
+
+class _FakeCamera:
+    """Frames with a new stamp on every read; depth 1.2 m everywhere."""
+
+    def __init__(self):
+        from vexm_bt.drivers.base import Intrinsics
+
+        self.k = Intrinsics.from_fov(64, 48, 58, 45)
+        self.n = 0
+        self.is_connected = True
+
+    def read(self):
+        from vexm_bt.drivers.base import Frame
+
+        self.n += 1
+        return Frame(np.zeros((48, 64, 3), np.uint8), np.full((48, 64), 1.2, np.float32), self.k, float(self.n))
+
+    def connect(self):
+        pass
+
+    def disconnect(self):
+        pass
+
+    def stop(self):
+        pass
+
+
+class _FakeStream:
+    """The visual stream's interface: push, reset, frames, buffer, open_channel(...).V."""
+
+    def __init__(self, holds=()):
+        import types
+
+        self.holds, self.buffer, self.frames, self.poses = set(holds), 2, [], []
+        self._det = types.SimpleNamespace(boxes=np.array([[28.0, 20.0, 36.0, 28.0]]), classes=["cup"], scores=np.array([0.9]))
+
+    def reset(self):
+        self.frames.clear()
+
+    def push(self, rgb, depth, pose):
+        self.frames.append(rgb)
+        self.poses.append(pose)
+        return self._det
+
+    def open_channel(self, atoms):
+        import types
+
+        return types.SimpleNamespace(V={a: 1.0 if a in self.holds else 0.0 for a in atoms})
+
+
+def test_vision_checks_fill_the_buffer_then_answer_and_place_what_they_see():
+    stream = _FakeStream(holds={Atom("on", ("cup", "table"))})
+    rig = RobotRig({"base": FakeBase(*TABLE_STANCE), "arm": FakeArm(), "pan_tilt": FakePanTilt(), "camera": _FakeCamera()},
+                   load_map(MAP))
+    rig.connect()
+    world = RobotWorld(rig, checks="vision", stream=stream)
+    atoms = [Atom("on", ("cup", "table")), Atom("holding", ("robot", "cup"))]
+    look = world.look(atoms, [True, False])
+    assert look.poll() is GoalStatus.RUNNING  # one frame of two
+    assert look.poll() is GoalStatus.SUCCEEDED
+    assert world.check(atoms, [True, False]) == [1.0, 0.0]
+    cup = world.poses.item("cup")  # the box's middle, 1.2 m along the optical axis from the head
+    assert cup is not None and 0.9 < math.dist(cup[:2], TABLE_STANCE[:2]) < 1.5
+    assert np.allclose(stream.poses[-1].eye, stream.poses[0].eye)  # the camera's pose in the base frame went with each frame
+
+
+
+def test_a_path_from_beside_a_box_goes_round_it():
+    world, _ = make(pose=(-2.2, 0.4, math.pi / 2))  # at the toolbox, facing it
+    path = world.robot.path_to((-2.2, 1.45))  # to its far side
+    assert len(path) > 1  # not straight through it
+    box = world.rig.map.landmarks["toolbox"].rect
+    prev = (-2.2, 0.4)
+    for wp in path:
+        assert not box.intersects_segment(prev, wp)
+        prev = wp

@@ -1,0 +1,108 @@
+"""The scripted visual search on the robot: sweep the head, then turn the base in place, over the drivers.
+
+The same script as the simulator's scan (:mod:`vexm_bt.sim.search` imports it from here). Each
+search step is one egocentric move (the head through :data:`SWEEP`, or a turn of :data:`TURN`),
+RUNNING while the device moves, then a look for the target in a view newer than the move.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+from vexm_bt.atoms import Atom
+from vexm_bt.drivers.goals import GoalHandle, GoalStatus
+from vexm_bt.robot.motion import DriveGoal, move_head
+from vexm_bt.robot.plane import wrap
+from vexm_bt.worlds.base import SearchHandle
+
+_D = math.radians
+# (egocentric action, pan, tilt) for one heading of the base
+SWEEP: tuple[tuple[str, float, float], ...] = (
+    ("look-down", 0.0, _D(-40)), ("look-left", _D(45), _D(-40)), ("look-left", _D(90), _D(-40)),
+    ("look-right", _D(-45), _D(-40)), ("look-right", _D(-90), _D(-40)), ("look-up", _D(-90), _D(-12)),
+    ("look-left", _D(-45), _D(-12)), ("look-left", 0.0, _D(-12)), ("look-left", _D(45), _D(-12)),
+    ("look-left", _D(90), _D(-12)),
+)
+TURN = _D(120)
+TURN_TILT = _D(-25)
+
+
+class FreshView(GoalHandle):
+    """Wait for a percept that arrived after this goal started (so it shows the world after the last move)."""
+
+    def __init__(self, stamp: Callable[[], float | None], timeout: float = 1.5, name: str = "fresh view"):
+        super().__init__(name)
+        self.stamp, self.after = stamp, time.monotonic()
+        self.deadline = self.after + timeout
+        self.timeout = timeout
+
+    def _poll(self) -> None:
+        got = self.stamp()
+        if got is not None and got > self.after:
+            self.succeed()
+        elif time.monotonic() > self.deadline:
+            self.fail(f"no new percept within {self.timeout} s")
+
+
+class RobotScan(SearchHandle):
+    """The scan through the drivers; ``seen(target)`` is p(target in view) now, ``perceive`` what is seen about it."""
+
+    policy = "scan"
+
+    def __init__(self, robot, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]],
+                 seen: Callable[[str], float], stamp: Callable[[], float | None]):
+        super().__init__(target, budget)
+        self.robot, self.perceive, self.seen, self.stamp = robot, perceive, seen, stamp
+        self.script = self._script()
+        self.current: GoalHandle | None = FreshView(stamp)  # look before moving: it may be in view already
+        self.looking = True
+
+    @staticmethod
+    def _script():
+        while True:
+            yield from SWEEP
+            yield ("turn-left", None, None)
+
+    def _move(self) -> GoalHandle:
+        action, pan, tilt = next(self.script)
+        self.last_action = action
+        r = self.robot
+        if action == "turn-left":
+            _, _, yaw = r.pose()
+            # the head comes round first, then the base turns (one goal per device at a time)
+            self._after_turn = move_head(r.dev.head, 0.0, TURN_TILT)
+            return DriveGoal(r.dev.base, r.where, [], wrap(yaw + TURN), "search turn")
+        return move_head(r.dev.head, pan, tilt)
+
+    def _poll(self) -> None:
+        status = self.current.poll()
+        if status is GoalStatus.RUNNING:
+            return
+        if not self.looking and status is not GoalStatus.SUCCEEDED:
+            self.fail(f"search step {self.last_action}: {self.current.reason}")
+            return
+        if self.looking:
+            p = self.seen(self.target)
+            self.target_probability = p
+            if p >= 0.5:
+                self.perceived = self.perceive([self.target])
+                self.succeed()
+                return
+            if self.steps >= self.budget:
+                self.fail(f"{self.target} not found in {self.budget} search steps")
+                return
+            self.current, self.looking = self._move(), False
+            return
+        after = getattr(self, "_after_turn", None)
+        if after is not None:
+            self._after_turn = None
+            self.current = after
+            return
+        self.steps += 1
+        self.current, self.looking = FreshView(self.stamp), True
+
+    def _cancel(self) -> None:
+        if self.current is not None:
+            self.current.cancel()

@@ -1,0 +1,126 @@
+"""The robot as a world: steps run as skills over the drivers, checks answer from what the robot perceives.
+
+``checks="oracle"`` answers from the backend's ground truth (the truth topic of an emulated
+robot); each check first waits for a percept newer than the last action (a goal: RUNNING
+meanwhile). ``checks="vision"`` answers from the visual stream on the camera's frames
+(:mod:`vexm_bt.robot.vision`: each check fills the frame buffer first), which also gives the
+skills the poses of what it detects. The search is the scripted scan through the head and the base.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+from vexm_bt.atoms import Atom
+from vexm_bt.drivers.goals import GoalHandle
+from vexm_bt.errors import VexmError
+from vexm_bt.planning.steps import Step
+from vexm_bt.robot.poses import Poses, TruthPerception
+from vexm_bt.robot.rig import RobotRig
+from vexm_bt.robot.search import FreshView, RobotScan
+from vexm_bt.robot.skills import Robot, start_skill
+from vexm_bt.worlds.base import SearchHandle, World
+
+CHECKS = ("vision", "oracle")
+SEARCHES = ("scan",)
+STATIC = (Atom("hashand", ("robot", "robothand")), Atom("hashand", ("person", "hand")))
+
+
+class RobotWorld(World):
+    """A lab task on the robot ``rig`` describes (connected by the caller)."""
+
+    name = "robot"
+
+    def __init__(self, rig: RobotRig, poses: Poses | None = None, checks: str = "oracle", search: str | None = "scan",
+                 stream=None, models_dir=None, buffer: int = 3):
+        super().__init__()
+        if checks not in CHECKS:
+            raise VexmError(f"unknown checks '{checks}' for the robot", fix=f"use one of {', '.join(CHECKS)}")
+        if search not in (None, *SEARCHES):
+            raise VexmError(f"search '{search}' is not available on the robot", fix=f"use {', '.join(SEARCHES)}")
+        self.rig = rig
+        self.checks = checks
+        self.vision = None
+        if checks == "vision":
+            if rig.devices.camera is None:
+                raise VexmError("vision checks need a camera, and this robot file names none", source=rig.source or None,
+                                fix="add 'camera: {type: xtion-rosbridge, ...}', or check with oracle")
+            if stream is None:
+                from vexm_bt.vision.stream import VisualStream
+
+                stream = VisualStream(models_dir, buffer=buffer, threads=1)
+            from vexm_bt.robot.vision import VisionChecks
+
+            self.vision = VisionChecks(stream, rig.devices.camera, rig.devices.head, rig.localizer)
+            self.perception = self.vision.poses
+        else:
+            if rig.truth is None:
+                raise VexmError("oracle checks need the backend's ground truth, and this robot file names no truth topic",
+                                source=rig.source or None, fix="add 'truth: {host, port, topic}' (an emulated robot), or check with vision")
+            self.perception = TruthPerception(rig.truth)
+        self.poses = poses or Poses(rig.map, self.perception)
+        self.robot = Robot(rig.devices, rig.localizer, self.poses)
+
+    @property
+    def search_policy(self) -> str:
+        return "scan"
+
+    # ------------------------------------------------------------ acting
+    def start(self, step: Step) -> GoalHandle:
+        if self.vision is not None:
+            self.vision.new_state()
+        return start_skill(self.robot, step.name, step.action, step.args)
+
+    def search(self, target: str, budget: int) -> SearchHandle:
+        # the stream reads a new frame for each look itself: any time is a fresh view
+        stamp = (lambda: time.monotonic()) if self.vision is not None else self.perception.stamp
+        return RobotScan(self.robot, target, budget, self.perceive_about, self._seen, stamp)
+
+    # ------------------------------------------------------------ looking
+    def look(self, atoms: Sequence[Atom], expected: Sequence[bool]) -> GoalHandle | None:
+        if self.vision is not None:
+            return self.vision.look(atoms)
+        return FreshView(self.perception.stamp)
+
+    def sense(self, atoms: Sequence[Atom]) -> list[float]:
+        if self.vision is not None:
+            out = self.vision.sense(atoms)
+            if any(a == Atom("found", ("robot", "person")) and p >= 0.5 for a, p in zip(atoms, out)):
+                self.poses.see_person()
+            return out
+        now = self.perception.atoms() or frozenset()
+        if Atom("found", ("robot", "person")) in now:
+            self.poses.see_person()
+        return [1.0 if a in now else 0.0 for a in atoms]
+
+    def _seen(self, target: str) -> float:
+        if self.vision is not None:
+            return self.vision.target_probability(target)
+        seen = self.poses.seen(target)
+        if seen and target == "person":
+            self.poses.see_person()
+        return 1.0 if seen else 0.0
+
+    def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
+        if self.vision is not None:
+            return {a: p for a, p in self.vision.last.items() if set(names) & set(a.args)}
+        wanted = set(names)
+        return {a: 1.0 for a in (self.perception.atoms() or ()) if wanted & set(a.args)}
+
+    def initial_atoms(self, known=None) -> set[Atom]:
+        """The task's initial state: the static facts, the arm's state and what is perceived now.
+
+        ``known(atom)`` keeps only atoms the planning problem can state (its objects and predicates).
+        """
+        out = set(STATIC)
+        if self.robot.arm_stowed():
+            out.add(Atom("armstowed", ("robot",)))
+        out |= set(self.perception.atoms() or ())
+        return {a for a in out if known is None or known(a)}
+
+    def health(self) -> str | None:
+        return self.rig.health()
+
+    def close(self) -> None:
+        self.rig.close()
