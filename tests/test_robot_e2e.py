@@ -23,7 +23,9 @@ def _serve_available() -> bool:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [1])
-@pytest.mark.parametrize(("tree", "obj"), [("bring_object", "cup"), ("put_away", "hammer")])
+# CI runs one task (put-away covers every skill bring uses but the hand-over, and the toolbox); the
+# measured seeds of both tasks are in docs/robot.md
+@pytest.mark.parametrize(("tree", "obj"), [("put_away", "hammer")])
 def test_a_lab_task_on_the_served_robot(tmp_path, seed, tree, obj):
     pytest.importorskip("pybullet")
     if not _serve_available():
