@@ -124,12 +124,7 @@ class JacoRosbridge(Arm):
         self._link_up = False
         if ros is None:
             return
-        try:
-            ros.off("close", self._on_close)
-            ros.close(timeout=1.0)
-        except Exception:  # already gone: nothing left to close
-            pass
-        _stop_reconnecting(ros)
+        close_rosbridge(ros, self._on_close)
         self._clients.clear()
 
     @property
@@ -249,6 +244,16 @@ def connect_rosbridge(roslibpy: Any, cfg: Any, url: str, fix: str) -> Any:
         _stop_reconnecting(ros)
         raise DriverError(f"cannot reach rosbridge at {url} within {cfg.connect_timeout} s", source=url, fix=fix) from None
     return ros
+
+
+def close_rosbridge(ros: Any, on_close: Any) -> None:
+    """Close a link from :func:`connect_rosbridge` for good: no close callback, no reconnecting."""
+    try:
+        ros.off("close", on_close)
+        ros.close(timeout=1.0)
+    except Exception:  # already gone: nothing left to close
+        pass
+    _stop_reconnecting(ros)
 
 
 def _stop_reconnecting(ros: Any) -> None:

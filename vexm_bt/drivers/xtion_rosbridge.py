@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from vexm_bt.drivers.base import Camera, Frame, Intrinsics
-from vexm_bt.drivers.jaco_rosbridge import _stop_reconnecting, connect_rosbridge
+from vexm_bt.drivers.jaco_rosbridge import close_rosbridge, connect_rosbridge
 from vexm_bt.errors import DriverError
 
 START = "roslaunch openni2_launch openni2.launch depth_registration:=true"
@@ -143,12 +143,7 @@ class XtionRosbridge(Camera):
             except Exception:  # the link is already gone: nothing to unsubscribe from
                 pass
             feed.topic = None
-        try:
-            ros.off("close", self._on_close)
-            ros.close(timeout=1.0)
-        except Exception:  # already gone: nothing left to close
-            pass
-        _stop_reconnecting(ros)
+        close_rosbridge(ros, self._on_close)
 
     @property
     def is_connected(self) -> bool:
