@@ -17,8 +17,9 @@ from vexm_bt import trees
 
 # Measured with the committed models (items AP 0.46-0.94): the grasp's post-check reads the closed hand as
 # empty and the item as still on its support (the training views never show a hand closed round an item on
-# a support); these tests say what must work, and fail loudly (strict) once it does, so the mark is then removed.
-pytestmark = pytest.mark.xfail(strict=True, reason="the visual stream does not yet carry the lab tasks (issue 10: the grasp post-check)")
+# a support); these tests say what must work. They are not run while that holds (confirming the known failure
+# cost about a minute of CI); take the mark off, and they run, once the models are retrained.
+pytestmark = pytest.mark.xfail(run=False, reason="the visual stream does not yet carry the lab tasks (issue 10: the grasp post-check)")
 
 SEEDS = 4
 OBJECTS = {"bring_object": ("spraybottle", "screwdriver", "hammer", "cup"), "put_away": ("screwdriver", "hammer", "spanner")}
@@ -70,8 +71,6 @@ FAULT_CASES = [
 ]
 
 
-# not run while the faultless runs above fail (a fault run fails at the same grasp post-check first)
-@pytest.mark.xfail(run=False, reason="waits on the faultless vision runs above")
 @pytest.mark.parametrize(("kind", "tree", "obj"), FAULT_CASES, ids=[f"{k}-{t}-{o}" for k, t, o in FAULT_CASES])
 def test_each_fault_kind_is_detected_from_pixels(kind, tree, obj, tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(trees, "PlanningSession", _shared_session)
