@@ -18,6 +18,21 @@ from vexm_bt.errors import VexmError
 VIEWS = ("live", "plain", "none")
 
 
+def run_in_view(executive, view: str, log, title: str):
+    """Run the executive with the live view (``live``), plain event lines (``plain``) or nothing (``none``)."""
+    if view == "live":
+        from vexm_bt.view import LiveView
+
+        with LiveView(title) as live:
+            executive.on_tick = live.update
+            return executive.run()
+    if view == "plain":
+        from vexm_bt.view import PlainView
+
+        PlainView(log, sys.stdout)
+    return executive.run()
+
+
 def load_for_run(args, initial_state=None):
     """The tree (or PDDL pair) of a run; ``initial_state(session)`` replaces the problem's :init (a robot's perception)."""
     from vexm_bt.trees import load_tree, parse_params, tree_for_problem
@@ -93,18 +108,7 @@ def run_task(args, *, view: str = "none", world_hook: Callable[[Any], None] | No
     executive = Executive(loaded.root, runtime, rate_hz=args.rate, max_ticks=args.max_ticks)
     executive.setup()
     try:
-        if view == "live":
-            from vexm_bt.view import LiveView
-
-            with LiveView(f"vexm run {loaded.name} ({world.name})") as live:
-                executive.on_tick = live.update
-                result = executive.run()
-        else:
-            if view == "plain":
-                from vexm_bt.view import PlainView
-
-                PlainView(log, sys.stdout)
-            result = executive.run()
+        result = run_in_view(executive, view, log, f"vexm run {loaded.name} ({world.name})")
     finally:
         world.close()
     summary = summarise(result, runtime, loaded, args, folder)

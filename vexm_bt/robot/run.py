@@ -67,7 +67,7 @@ def run_on_robot(args, *, view: str = "none", start_fields: dict[str, Any] | Non
     from vexm_bt.robot.rig import RobotRig
     from vexm_bt.robot.world import RobotWorld
     from vexm_bt.runlog import RunLog
-    from vexm_bt.running import load_for_run, log_plans, summarise
+    from vexm_bt.running import load_for_run, log_plans, run_in_view, summarise
     from vexm_bt.runtime import Budgets, Runtime
 
     if args.retries < 0 or args.search_steps < 1 or args.max_ticks < 1 or args.rate < 0:
@@ -98,18 +98,7 @@ def run_on_robot(args, *, view: str = "none", start_fields: dict[str, Any] | Non
         log_plans(log, loaded.root)
         executive = Executive(loaded.root, runtime, rate_hz=args.rate, max_ticks=args.max_ticks, guard=world.health)
         executive.setup()
-        if view == "live":
-            from vexm_bt.view import LiveView
-
-            with LiveView(f"vexm run {loaded.name} (robot)") as live:
-                executive.on_tick = live.update
-                result = executive.run()
-        else:
-            if view == "plain":
-                from vexm_bt.view import PlainView
-
-                PlainView(log, sys.stdout)
-            result = executive.run()
+        result = run_in_view(executive, view, log, f"vexm run {loaded.name} (robot)")
     except BaseException as exc:  # noqa: BLE001  every way out stops the devices and writes the summary
         error = exc
     finally:
