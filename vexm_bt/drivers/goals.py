@@ -83,6 +83,14 @@ class DoneGoal(GoalHandle):
 Phase = Callable[[], "GoalHandle | str | None"]
 
 
+def instant_phase(fn: Callable[[], object]) -> Phase:
+    """A phase that does something at once (``fn`` may return a failure reason; any other result is success)."""
+    def phase():
+        out = fn()
+        return out if isinstance(out, str) else None
+    return phase
+
+
 class PhasedGoal(GoalHandle):
     """A sequence of *phases* run in order, one driver poll per ``poll()``: what a lab action is.
 

@@ -22,7 +22,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from vexm_bt.atoms import Atom
-from vexm_bt.drivers.goals import GoalHandle, Phase, PhasedGoal
+from vexm_bt.drivers.goals import GoalHandle, Phase, PhasedGoal, instant_phase
 from vexm_bt.robot import body
 from vexm_bt.robot.body import FRONT_PITCHES, NEUTRAL_TILT, SHOULDER, TOP_PITCHES
 from vexm_bt.robot.motion import Devices, DriveGoal, Localizer, Wait, move_head, point_head, reach, stow
@@ -83,12 +83,7 @@ class Robot:
         return self.where.pose()
 
     # -------------------------------------------------------------- phases
-    @staticmethod
-    def do(fn: Callable[[], object]) -> Phase:
-        def phase():
-            out = fn()
-            return out if isinstance(out, str) else None
-        return phase
+    do = staticmethod(instant_phase)
 
     def look_at(self, point_fn: Callable[[], np.ndarray | None]) -> Phase:
         def phase():

@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterable
 import numpy as np
 
 from vexm_bt.atoms import Atom
-from vexm_bt.drivers.goals import GoalHandle, Phase
+from vexm_bt.drivers.goals import GoalHandle, Phase, instant_phase
 from vexm_bt.drivers.goals import PhasedGoal as ActionGoal  # noqa: F401  (the lab actions' name for it)
 from vexm_bt.robot.stances import STEP_CLOSER, footprint_free, nearest_stance
 from vexm_bt.sim import robot as rb
@@ -67,13 +67,7 @@ class Lab:
         self.person_seen = (p.x, p.y, p.yaw)
 
     # -------------------------------------------------------------- phases
-    @staticmethod
-    def do(fn: Callable[[], object]) -> Phase:
-        """A phase that does something at once (``fn`` may return a failure reason)."""
-        def phase():
-            out = fn()
-            return out if isinstance(out, str) else None
-        return phase
+    do = staticmethod(instant_phase)
 
     def settle(self) -> Phase:
         return lambda: Timed("settling", self, lambda dt: not self.scene.unsettled, max_polls=12)
