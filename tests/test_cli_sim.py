@@ -27,7 +27,7 @@ def test_sim_view_writes_rgb_and_depth_pngs(tmp_path):
 def test_sim_commands_refuse_bad_arguments(tmp_path, capsys):
     assert cli.main(["sim", "dataset", "--n", "0", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--n must be at least 1" in err[0]
+    assert len(err) == 1 and "--n must be an integer from 1" in err[0]
     file = tmp_path / "a_file"
     file.write_text("x")
     assert cli.main(["sim", "view", "--out", str(file)]) == 2

@@ -211,12 +211,12 @@ def one_line_error(capsys, *argv) -> str:
 
 @pytest.mark.parametrize("change, word", [
     (["--task", "fetch"], "invalid choice"),
-    (["--episodes", "0"], "--episodes must be at least 1"),
+    (["--episodes", "0"], "--episodes must be an integer from 1 to"),
     (["--seeds", "5:5"], "--seeds '5:5'"),
     (["--seeds", "a:b"], "expected A:B"),
     (["--faults", "slip:0.3"], "unknown fault kind"),
     (["--faults", "grasp_slip:1.5"], "probability"),
-    (["--workers", "0"], "--workers must be at least 1"),
+    (["--workers", "0"], "--workers must be an integer from 1 to"),
     (["--workers", "2", "--ray", "local"], "do not go together"),
 ])
 def test_bad_arguments_are_one_line(capsys, tmp_path, change, word):

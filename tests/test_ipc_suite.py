@@ -19,7 +19,7 @@ IPC = Path(__file__).parents[1].parent / "shared" / "pddl-ipc"
 if not IPC.is_dir():
     pytest.skip("../shared/pddl-ipc is not here", allow_module_level=True)
 
-SEEDS = range(5)
+SEEDS = range(2)  # 5 seeds measured (docs/measurements.md); 2 keep CI in its budget
 
 
 def _pairs() -> list[tuple[Path, Path]]:
@@ -50,31 +50,33 @@ class _RecordingWorld(symbolic.SymbolicWorld):
         _RecordingWorld.made.append(self)
 
 
-@pytest.mark.parametrize("seed", SEEDS)
-@pytest.mark.parametrize(("domain", "problem"), PAIRS, ids=[f"{d.parent.name}/{p.stem}" for d, p in PAIRS])
-def test_runs_to_its_goal_with_noop_faults(domain, problem, seed, tmp_path, capsys, monkeypatch):
+def run_to_goal(domain: Path, problem: Path, seed: int, tmp_path: Path, capsys, monkeypatch):
+    """``vexm run --domain D --problem P --faults noop:0.2`` in the symbolic world: it reaches the goal in the world
+    itself (not only in the robot's belief), every effective fault detected and recovered; (summary, world, log)."""
     monkeypatch.setattr(symbolic, "SymbolicWorld", _RecordingWorld)
     _RecordingWorld.made = []
     log = tmp_path / "run"
-    argv = ["run", "--domain", str(domain), "--problem", str(problem), "--faults", "noop:0.2", "--seed", str(seed)]
-    code = cli.main([*argv, "--json", "--rate", "0", "--log", str(log)])
+    argv = ["run", "--domain", str(domain), "--problem", str(problem), "--world", "symbolic", "--faults", "noop:0.2"]
+    code = cli.main([*argv, "--seed", str(seed), "--json", "--rate", "0", "--log", str(log)])
     out, err = capsys.readouterr()
     assert err == ""
     summary = json.loads(out.strip().splitlines()[-1])
     assert code == 0, summary
     assert summary["success"] is True and summary["status"] == "success"
-
-    # the world itself (not the robot's belief) satisfies the problem's goal
     (world,) = _RecordingWorld.made
     final = frozenset(world.atoms)
-    goal = world.session.goal
-    assert goal
-    unmet = [str(g) for g in goal if not holds(final, g)]
-    assert not unmet
-
+    assert world.session.goal
+    assert not [str(g) for g in world.session.goal if not holds(final, g)]
     injected = summary["faults_injected"]
     assert injected == summary["faults_detected"] == summary["faults_recovered"]
     assert summary["replans"] >= injected
     assert summary["false_alarms"] == 0
     assert summary["actions_executed"] >= 1
     assert json.loads((log / "summary.json").read_text())["faults_injected"] == injected
+    return summary, world, log
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize(("domain", "problem"), PAIRS, ids=[f"{d.parent.name}/{p.stem}" for d, p in PAIRS])
+def test_runs_to_its_goal_with_noop_faults(domain, problem, seed, tmp_path, capsys, monkeypatch):
+    run_to_goal(domain, problem, seed, tmp_path, capsys, monkeypatch)

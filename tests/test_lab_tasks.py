@@ -1,4 +1,4 @@
-"""Both lab task classes, from the YAML trees, with noop and flip faults over 20 seeds.
+"""Both lab task classes, from the YAML trees, with noop and flip faults over 8 seeds.
 
 Each run goes through ``vexm run TREE --param ... --faults noop:0.3,flip:0.3``; the tree is
 compiled afresh for every seed, but the planning session (PDDL read once, plans cached by
@@ -17,7 +17,7 @@ from vexm_bt import cli, trees
 from vexm_bt.planning.session import PlanningSession
 
 ROOT = Path(__file__).resolve().parents[1]
-SEEDS = range(20)
+SEEDS = range(8)  # the full 20-seed runs: docs/measurements.md; CI keeps to its budget
 FAULTS = "noop:0.3,flip:0.3"
 
 CASES = [

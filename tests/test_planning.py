@@ -9,7 +9,7 @@ import pytest
 
 from vexm_bt.atoms import Atom, Literal, parse_literal
 from vexm_bt.errors import PlanningError, VexmError
-from vexm_bt.planning import pddl, planner
+from vexm_bt.planning import pddl, planner, worker
 from vexm_bt.planning.session import PlanningSession, apply_effects, holds
 from vexm_bt.planning.steps import ActionKind
 
@@ -306,15 +306,23 @@ def test_unreachable_blocks_goal_is_a_planning_error(blocks, name):
 @needs_ipc
 @pytest.mark.parametrize("name", planner.PLANNERS)
 def test_planner_timeout_is_a_planning_error(name):
-    session = PlanningSession(
-        IPC / "logistics98" / "domain.pddl", IPC / "logistics98" / "prob31.pddl", planner=name, timeout=0.001
-    )
+    session = PlanningSession(IPC / "logistics98" / "domain.pddl", IPC / "logistics98" / "prob31.pddl", planner=name)
+    session.timeout = 0.001  # read within the default limit, planned within this one
     with pytest.raises(PlanningError, match="found no plan within 0.001 s"):
         session.plan(session.goal)
 
 
+def test_reading_is_bounded_by_the_planning_time_limit():
+    with pytest.raises(PlanningError, match="reading the PDDL took longer than 0.001 s") as info:
+        PlanningSession(LAB_DOMAIN, LAB / "problems" / "bring-cup-shelf.pddl", timeout=0.001)
+    assert info.value.source.endswith("bring-cup-shelf.pddl") and "--plan-timeout" in info.value.fix
+
+
 def test_engine_timeout_status_is_a_planning_error(bring_cup_shelf, monkeypatch):
-    """However the engine reports it: a TIMEOUT result becomes a PlanningError, no fallback."""
+    """However the engine reports it: a TIMEOUT result becomes a PlanningError, no fallback.
+
+    Run here, not in the planner's child process, so that the engine can be replaced.
+    """
 
     class Result:
         status = planner.Status.TIMEOUT
@@ -327,22 +335,19 @@ def test_engine_timeout_status_is_a_planning_error(bring_cup_shelf, monkeypatch)
         return Result()
 
     monkeypatch.setattr(planner, "_solve", fake_solve)
-    monkeypatch.setattr(planner, "_solve_in_thread", fake_solve)
-    bring_cup_shelf.cache_plans = False
-    try:
-        with pytest.raises(PlanningError, match="found no plan within"):
-            bring_cup_shelf.plan(lits("(holding robot spanner)"))
-    finally:
-        bring_cup_shelf.cache_plans = True
+    problem = worker._Problem(bring_cup_shelf.problem).for_goal(lits("(holding robot spanner)"), bring_cup_shelf.initial_state)
+    with pytest.raises(PlanningError, match="found no plan within 7 s") as info:
+        planner.solve_with_fallback(problem, "fast-downward", 7.0)
+    assert "--plan-timeout (now 7 s)" in info.value.fix
     assert calls == ["fast-downward"]
 
 
 # ---------------------------------------------------------------- bad PDDL
 
-CONDITIONAL = """(define (domain cond)
-  (:requirements :strips :conditional-effects)
+DURATIVE = """(define (domain dur)
+  (:requirements :strips :durative-actions)
   (:predicates (p) (q))
-  (:action a :parameters () :precondition (p) :effect (when (p) (q))))
+  (:durative-action a :parameters () :duration (= ?duration 1) :condition (at start (p)) :effect (at end (q))))
 """
 NUMERIC = """(define (domain num)
   (:requirements :strips :numeric-fluents)
@@ -358,7 +363,7 @@ SMALL_PROBLEM = """(define (problem one) (:domain {name})
 
 @pytest.mark.parametrize(
     ("domain", "name", "init", "words"),
-    [(CONDITIONAL, "cond", "", "conditional effects"), (NUMERIC, "num", " (= (fuel) 3)", "numeric fluents")],
+    [(DURATIVE, "dur", "", "durative actions"), (NUMERIC, "num", " (= (fuel) 3)", "numeric fluents")],
 )
 def test_unsupported_pddl_feature(tmp_path, domain, name, init, words):
     (tmp_path / "domain.pddl").write_text(domain)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import time
 from pathlib import Path
 
@@ -94,7 +95,7 @@ def test_the_live_screen_shows_step_check_atoms_search_and_plan(tmp_path):
     state.apply(small_log()[6])
     console = Console(record=True, width=120, file=io.StringIO())
     console.print(render(state.snapshot()))
-    assert "cup (scan, budget 30)" in console.export_text()
+    assert "scan search for cup: started, budget 30" in console.export_text()
 
 
 @pytest.mark.parametrize("line, words", [
@@ -120,3 +121,95 @@ def test_a_missing_log_or_a_negative_speed_is_one_line(capsys, tmp_path):
     folder = write_log(tmp_path / "ok", small_log())
     code, _, err = run(capsys, "replay", str(folder), "--speed", "-1")
     assert code == EXIT_BAD_INPUT and "--speed" in err and len(err.splitlines()) == 1
+
+
+# ---------------------------------------------------------------- the live view and the replay agree
+
+
+@pytest.fixture(scope="module")
+def live_run(tmp_path_factory):
+    """A faulty bring run with the live view's snapshot taken after every tick: (snapshots by tick, events, summary)."""
+    from vexm_bt import running
+    from vexm_bt.cli import build_parser
+    from vexm_bt.view import take_snapshot
+
+    log = tmp_path_factory.mktemp("live") / "run"
+    snaps = {}
+
+    def in_view(executive, view, runlog, title):
+        executive.on_tick = lambda ex: snaps.__setitem__(ex.ticks, take_snapshot(title, ex.ticks, ex.root, ex.runtime))
+        return executive.run()
+
+    args = build_parser().parse_args(["run", str(ROOT / "trees" / "bring_object.yaml"), "--faults", "noop:0.3,flip:0.3",
+                                      "--seed", "3", "--rate", "0", "--log", str(log)])
+    monkey = pytest.MonkeyPatch()
+    monkey.setattr(running, "run_in_view", in_view)
+    try:
+        summary = running.run_task(args, view="live")
+    finally:
+        monkey.undo()
+    events = [json.loads(x) for x in (log / "events.jsonl").read_text().splitlines()]
+    assert summary["searches"] > 0 and summary["faults_injected"] > 0  # the run exercises what is compared
+    return snaps, events, summary
+
+
+def screen(snap) -> str:
+    console = Console(record=True, width=200, file=io.StringIO())
+    console.print(render(snap))
+    return console.export_text()
+
+
+def test_replay_shows_the_runs_tick_and_footer_after_every_tick(live_run):
+    from vexm_bt.view import footer
+
+    snaps, events, summary = live_run
+    state, after = ReplayState("replay"), {}
+    for e in events:
+        state.apply(e)
+        after[state.tick] = state.snapshot()  # the replay's screen after the last event of each tick
+    assert state.tick == summary["ticks"] == max(snaps)
+    compared = [tick for tick in after if tick in snaps]
+    assert len(compared) > len(snaps) / 2  # most ticks write events: the replay stops at each of them
+    for tick in compared:
+        assert footer(after[tick].stats) == footer(snaps[tick].stats), tick
+    counts = after[state.tick].stats
+    assert (counts["actions"], counts["checks"], counts["failures"], counts["searches"], counts["replans"], counts["faults"]) == (
+        summary["actions_executed"], summary["checks"], summary["failures_detected"], summary["searches"], summary["replans"],
+        summary["faults_injected"])
+
+
+def test_the_search_is_named_by_kind_and_target_and_cleared_when_it_ends(live_run):
+    snaps, events, _ = live_run
+    last = {}
+    for e in events:
+        if e["event"].startswith("search_"):
+            last[e["tick"]] = e
+    assert last
+    for tick, e in last.items():
+        shown = screen(snaps[tick])
+        if e["event"] == "search_end":
+            assert snaps[tick].search is None and "search for" not in shown, shown
+        else:
+            assert f"reveal search for {e['target']}: step {e['step']}/" in shown
+    text = "\n".join(format_event(e) for e in events) + "".join(screen(s) for s in snaps.values())
+    assert not re.search(r"_?[A-Z]\w*Search", text)  # no class name such as _RevealSearch
+
+
+def test_each_literal_shows_its_own_probability_and_the_goal_check_its_plan(live_run):
+    snaps, events, _ = live_run
+    held = [e for e in events if e["event"] == "check" and e["holds"]]
+    assert any(a.startswith("(not ") for e in held for a in e["atoms"])
+    for e in held:  # a check holds only when every literal does: none may read as below 0.5
+        for literal in e["atoms"]:
+            value = float(format_event(e).split(f"{literal}=", 1)[1][:4])
+            assert value >= 0.5, (literal, format_event(e))
+    goals = [e for e in events if e["event"] == "check" and e["phase"] == "goal"]
+    assert goals and all(f"check goal of plan {e['plan']}: " in format_event(e) for e in goals)
+    final = screen(snaps[max(snaps)])
+    assert "goal goal" not in final and "goal of plan" in final
+    negated = {"t": 0.0, "event": "check", "plan": 0, "step": GRASP, "phase": "post", "holds": True, "loss": 0.0,
+               "atoms": {"(not (free robot robothand))": 0.02}}
+    state = ReplayState("x")
+    state.apply(negated)
+    assert "(not (free robot robothand)) 0.98" in screen(state.snapshot())
+    assert format_event(negated).endswith("(not (free robot robothand))=0.98")

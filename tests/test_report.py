@@ -159,6 +159,71 @@ def test_json_numbers_are_the_printed_ones(reported):
     assert {"failures", "recovery", "faults", "false_alarms", "task_time", "check_time", "relations"} <= set(numbers)
 
 
+def _logs(folder: Path) -> dict[str, list[dict]]:
+    return {r["episode"]: [json.loads(line) for line in (folder / "episodes" / r["episode"] / "events.jsonl").read_text().splitlines()]
+            for r in results(folder)}
+
+
+def test_monitor_quality_block_agrees_with_the_logs_and_the_runtime(reported):
+    folder, out, _ = reported
+    code, text = run_report(folder, "--json")
+    assert code == EXIT_OK
+    mq = json.loads(text.strip().splitlines()[-1])["monitor_quality"]
+    records, logs = results(folder), _logs(folder)
+    c = mq["confusion"]
+    posts = [e for evs in logs.values() for e in evs if e["event"] == "check" and e["phase"] == "post"]
+    assert mq["post_checks"] == sum(c.values()) == len(posts)
+    assert c["tp"] + c["fp"] == sum(not e["holds"] for e in posts)
+    # the executions an effective fault hit: the next post-check of its (plan, step), unless that execution ends first
+    hit = set()
+    for name, evs in logs.items():
+        for i, f in enumerate(evs):
+            if f["event"] == "fault" and f["effective"]:
+                ends = [j for j in range(i + 1, len(evs)) if (evs[j].get("plan"), evs[j].get("step")) == (f["plan"], f["step"])
+                        and (evs[j]["event"] == "action_start" or evs[j].get("phase") == "post" or evs[j].get("status") == "failed")]
+                if ends and evs[ends[0]].get("phase") == "post":
+                    hit.add((name, ends[0]))
+    assert c["tp"] + c["fn"] == len(hit) >= 1
+    assert mq["faults"]["effective"] == sum(r["summary"]["faults_injected"] for r in records)
+    assert mq["faults"]["detected"] == sum(r["summary"]["faults_detected"] for r in records)
+    assert mq["faults"]["without_effect"] == sum(r["summary"]["faults_without_effect"] for r in records)
+    assert mq["accuracy"] == pytest.approx((c["tp"] + c["tn"]) / mq["post_checks"], abs=1e-4)
+    # oracle checks read the truth a fault changed: every true positive fails on one of its atoms
+    assert mq["localisation"]["localised"] == c["tp"] == mq["localisation"]["true_positives"]
+    # the latency in seconds, from the runtime's own record of which check caught which fault
+    delays = []
+    for evs in logs.values():
+        at = {e["id"]: e["t"] for e in evs if e["event"] == "fault"}
+        delays += [e["t"] - at[i] for e in evs if e["event"] == "check" and not e["holds"] for i in e.get("faults", [])]
+    assert mq["latency"]["detected"] == len(delays)
+    assert mq["latency"]["seconds"]["max"] == pytest.approx(max(delays), abs=1e-3)
+    assert {k: v["effective"] for k, v in mq["per_kind"].items()} == dict(Counter(f["kind"] for r in records for f in r["summary"]["faults"]))
+    assert set(mq["per_run"]) == {r["episode"] for r in records}
+    rows = {r[0]: r[1:] for r in block(out, "Post-checks against the injected faults")}
+    assert rows["fails"] == [str(c["tp"]), str(c["fp"]), str(c["tp"] + c["fp"])]
+    assert rows["holds"] == [str(c["fn"]), str(c["tn"]), str(c["fn"] + c["tn"])]
+    page = (folder / "report.html").read_text()
+    assert "Post-checks against the injected faults" in page and "Failure detection by the post-checks" in page
+
+
+def test_a_broken_fault_event_is_one_line(capsys, experiment, tmp_path):
+    broken = tmp_path / "broken"
+    shutil.copytree(experiment, broken)
+    for log in sorted(broken.glob("episodes/*/events.jsonl")):
+        lines = log.read_text().splitlines()
+        at = next((i for i, x in enumerate(lines) if json.loads(x)["event"] == "fault"), None)
+        if at is not None:
+            bad = json.loads(lines[at])
+            bad["changed"] = 3
+            lines[at] = json.dumps(bad)
+            log.write_text("\n".join(lines) + "\n")
+            break
+    else:
+        pytest.fail("no fault in the experiment")
+    err = one_line_error(capsys, "report", str(broken))
+    assert f"{log}:{at + 1}:" in err and "'changed'" in err
+
+
 def test_without_mental_maps_or_relations_the_page_says_so(experiment, tmp_path):
     folder = tmp_path / "plain"
     shutil.copytree(experiment, folder)

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).parents[1]
+FAULTS = "grasp_slip:0.5,base_turned:0.5"  # the issue's faults
 
 
 def _serve_available() -> bool:
@@ -21,24 +22,23 @@ def _serve_available() -> bool:
     return out.returncode == 0
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", [1])
-# CI runs one task (put-away covers every skill bring uses but the hand-over, and the toolbox); the
-# measured seeds of both tasks are in docs/robot.md
-@pytest.mark.parametrize(("tree", "obj"), [("put_away", "hammer")])
-def test_a_lab_task_on_the_served_robot(tmp_path, seed, tree, obj):
+def served_run(folder: Path, seed: int, tree: str, obj: str, *serve_args: str) -> tuple[dict, list[dict], subprocess.CompletedProcess]:
+    """Serve the lab (seed, extra options), run the tree on it; its summary, its events and the run's process."""
     pytest.importorskip("pybullet")
     if not _serve_available():
         pytest.skip("vexm sim serve is not available")
-    robot = tmp_path / "robot.yaml"
-    serve = subprocess.Popen([sys.executable, "-m", "vexm_bt.cli", "sim", "serve", "--seed", str(seed), "--write-robot", str(robot)],
-                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    folder.mkdir(parents=True, exist_ok=True)
+    robot = folder / "robot.yaml"
+    serve = subprocess.Popen([sys.executable, "-m", "vexm_bt.cli", "sim", "serve", "--seed", str(seed), "--write-robot", str(robot),
+                              *serve_args], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         ready = threading.Event()
         threading.Thread(target=lambda: [ready.set() for line in serve.stdout if line.startswith("ready")], daemon=True).start()
-        assert ready.wait(120), "vexm sim serve did not say ready"
+        if not ready.wait(120):
+            serve.kill()
+            pytest.fail(f"vexm sim serve did not say ready (exit {serve.wait()})")
         run = subprocess.run([sys.executable, "-m", "vexm_bt.cli", "run", f"trees/{tree}.yaml", "--param", f"object={obj}",
-                              "--robot", str(robot), "--checks", "oracle", "--json", "--log", str(tmp_path / "run")],
+                              "--robot", str(robot), "--checks", "oracle", "--json", "--log", str(folder / "run")],
                              cwd=ROOT, capture_output=True, text=True, timeout=900)
     finally:
         serve.terminate()
@@ -47,7 +47,32 @@ def test_a_lab_task_on_the_served_robot(tmp_path, seed, tree, obj):
         except subprocess.TimeoutExpired:
             serve.kill()
     summary = json.loads(run.stdout.strip().splitlines()[-1])
-    assert summary["success"], (summary.get("status"), summary.get("reason"), run.stderr[-2000:])
-    devices = summary["devices"]
-    assert (devices["base"]["type"], devices["pan_tilt"]["type"], devices["arm"]["type"]) == ("p2os", "ptu46", "jaco-rosbridge")
-    assert summary["devices_stopped"] and not summary["stop_problems"]
+    events = [json.loads(line) for line in (folder / "run" / "events.jsonl").read_text().splitlines()]
+    return summary, events, run
+
+
+@pytest.mark.slow
+# the seeds were chosen, by trying, so that faults fire on them (base_turned on put-away's, both kinds on bring's);
+# what is asserted is what must hold on any seed where the task succeeds. Measured seeds: docs/robot.md
+# CI runs one task (put-away covers every skill bring uses but the hand-over, and the toolbox): a served
+# run takes minutes; bring's seeds (2 fires both kinds) and the fault-free runs are measured in docs/robot.md
+@pytest.mark.parametrize(("tree", "obj", "seeds"), [("put_away", "hammer", (3,))])
+def test_faults_on_the_served_robot_are_detected_and_recovered(tmp_path, tree, obj, seeds):
+    injected = 0
+    for seed in seeds:
+        summary, events, run = served_run(tmp_path / f"s{seed}", seed, tree, obj, "--faults", FAULTS)
+        assert summary["success"], (seed, summary.get("status"), summary.get("reason"), run.stderr[-2000:])
+        assert summary["faults_scored"] and summary["devices_stopped"] and not summary["stop_problems"]
+        devices = summary["devices"]  # every device command went through the real robot's drivers
+        assert (devices["base"]["type"], devices["pan_tilt"]["type"], devices["arm"]["type"]) == ("p2os", "ptu46", "jaco-rosbridge")
+        logged = [e for e in events if e["event"] == "fault" and e["effective"]]
+        assert summary["faults_injected"] == len(logged) == len(summary["faults"])
+        assert {e["kind"] for e in logged} <= {"grasp_slip", "base_turned"}
+        detected_by = {i for e in events if e["event"] == "check" and not e["holds"] for i in e.get("faults", [])}
+        recovered = {e["fault"] for e in events if e["event"] == "recovered"}
+        for fault in summary["faults"]:
+            assert fault["id"] in detected_by and fault["detected"], (seed, fault)  # a failing check detected it
+            assert fault["id"] in recovered and fault["recovered"], (seed, fault)
+        assert summary["faults_detected"] == summary["faults_recovered"] == summary["faults_injected"]
+        injected += summary["faults_injected"]
+    assert injected >= 1, "no fault fired on these seeds: pick others"

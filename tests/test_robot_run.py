@@ -135,6 +135,8 @@ def test_a_lost_base_stops_the_run_with_one_line(robot, tmp_path):
     assert len(lines) == 1 and "base" in lines[0] and "lost" in lines[0], err
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["status"] == "device lost" and "base" in summary["reason"]
+    # this backend's truth tells of no faults: they are unknown, not zero
+    assert summary["faults_scored"] is False and summary["faults_injected"] is None and summary["false_alarms"] is None
     assert any(s.endswith("/in/stop") for s in arm.service_calls)
 
 

@@ -15,11 +15,12 @@ from tests.test_lab_tasks import _check_log, _shared_session
 from tests.test_sim_tasks import _run
 from vexm_bt import trees
 
-# Measured with the committed models (items AP 0.46-0.94): the grasp's post-check reads the closed hand as
-# empty and the item as still on its support (the training views never show a hand closed round an item on
-# a support); these tests say what must work. They are not run while that holds (confirming the known failure
-# cost about a minute of CI); take the mark off, and they run, once the models are retrained.
-pytestmark = pytest.mark.xfail(run=False, reason="the visual stream does not yet carry the lab tasks (issue 10: the grasp post-check)")
+# Measured with the committed models (fine-tuned on task views): every lab task's first check,
+# closeto(robot, door) at the start spot, reads 0.0 (the door fills the frame and is read as floor), and
+# the repair then finds no plan (docs/vision.md, "What the committed models reach"). These tests say what
+# must work; they are not run while that holds (confirming the known failure costs CI minutes); take the
+# mark off, and they run, once it is fixed.
+pytestmark = pytest.mark.xfail(run=False, reason="the visual stream does not yet carry the lab tasks (issue 10: the start check)")
 
 SEEDS = 4
 OBJECTS = {"bring_object": ("spraybottle", "screwdriver", "hammer", "cup"), "put_away": ("screwdriver", "hammer", "spanner")}

@@ -179,7 +179,9 @@ def test_error_is_one_clear_line(sentence, fragment):
     assert "\n" not in message and "\t" not in message
     assert message.startswith('could not map "')
     assert fragment in message
-    if sentence.strip():
+    if fragment == "no task word":  # nothing understood: no class and no probability are claimed
+        assert "not understood" in message and "understood class" not in message and "p=" not in message
+    elif sentence.strip():
         assert "understood class '" in message
 
 
@@ -225,3 +227,40 @@ def test_leave_one_out_accuracy():
 
 def test_classifier_is_trained_once():
     assert tasks.classifier() is tasks.classifier()
+
+
+# Off-topic words: no verb of TASK_WORDS; lab names and the person's words ("me") are mixed in,
+# since they are what made "make me a coffee" score p=1.00 for bring.
+OFF_TOPIC = """make cook bake sing dance paint sleep read write call phone email play watch wash iron fly
+swim run jump think remember forget tell show explain water feed walk drive book order buy sell""".split()
+FILLER = "a an the my your some please now today quickly later very nice big small red green".split()
+NOUNS = "coffee tea sandwich song picture letter dog car plant kite friend weather news dinner".split()
+
+
+def off_topic_sentences(n: int, seed: int) -> list[str]:
+    import random
+
+    rng = random.Random(seed)
+    names = [p for names in tasks.KINDS.values() for phrases in names.values() for p in phrases.split(", ")]
+    out = []
+    while len(out) < n:
+        words = [rng.choice(OFF_TOPIC)] + rng.sample(FILLER, rng.randint(0, 3)) + [rng.choice(NOUNS + names)]
+        if rng.random() < 0.5:
+            words.insert(1, rng.choice(["me", "us", "him", "her"]))
+        sentence = " ".join(words)
+        if not set(tasks.tokens(sentence)) & tasks.TASK_WORDS:  # off topic by construction
+            out.append(sentence)
+    return out
+
+
+def test_off_topic_sentences_are_not_understood_and_claim_no_certainty(capsys):
+    from vexm_bt.cli import EXIT_BAD_INPUT, main
+
+    sentences = off_topic_sentences(40, seed=7)
+    assert "make me a coffee" not in sentences
+    for sentence in ["make me a coffee", *sentences]:
+        assert main(["goals", sentence]) == EXIT_BAD_INPUT, sentence
+        out, err = capsys.readouterr()
+        assert out == "" and len(err.splitlines()) == 1, err
+        assert "not understood" in err and "(fix: " in err, err
+        assert "understood class" not in err and "p=" not in err, err

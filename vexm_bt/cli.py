@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from vexm_bt import cli_experiment, cli_vision
+from vexm_bt.cli_numbers import PLAN_TIMEOUT, SEED_MAX, integer, real, seed
 from vexm_bt.errors import VexmError
 from vexm_bt.search.options import add_arguments as add_train_arguments
 
@@ -20,6 +21,12 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str):
         raise VexmError(f"{self.prog}: {message}", fix=f"see '{self.prog} --help'")
 
+    def _get_values(self, action, arg_strings):
+        # Python < 3.12 drops the value of `--opt=--` and hands the option an empty list, unchecked
+        if action.option_strings and action.nargs is None and arg_strings == ["--"]:
+            self.error(f"argument {'/'.join(action.option_strings)}: expected one argument")
+        return super()._get_values(action, arg_strings)
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="vexm", description="Behaviour-tree executive with visual execution monitoring.")
@@ -29,7 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("domain")
     p.add_argument("problem")
     p.add_argument("--planner", default="fast-downward", choices=["fast-downward", "pyperplan"])
-    p.add_argument("--timeout", type=float, default=30.0, help="planner timeout in seconds")
+    p.add_argument("--plan-timeout", "--timeout", dest="timeout", type=PLAN_TIMEOUT, default=30.0, metavar="S",
+                   help="seconds for reading the PDDL, and for planning (default 30)")
     p.add_argument("--json", action="store_true")
 
     p = sub.add_parser("goals", help="map a task sentence to its ordered goals")
@@ -39,51 +47,58 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("tree", help="compile a YAML tree and print it")
     p.add_argument("tree")
     p.add_argument("--param", action="append", default=[], metavar="K=V")
+    p.add_argument("--allow-include", action="append", default=[], metavar="DIR", help="a folder the tree's includes may also read from (besides the tree's folder and trees/)")
     p.add_argument("--planner", choices=["fast-downward", "pyperplan"])
+    p.add_argument("--plan-timeout", type=PLAN_TIMEOUT, default=None, metavar="S", help="seconds for reading the PDDL, and for each plan (default 30)")
 
     p = sub.add_parser("run", help="run a YAML tree (or a PDDL pair) in a world")
     p.add_argument("tree", nargs="?")
     p.add_argument("--domain")
     p.add_argument("--problem")
     p.add_argument("--param", action="append", default=[], metavar="K=V")
+    p.add_argument("--allow-include", action="append", default=[], metavar="DIR", help="a folder the tree's includes may also read from (besides the tree's folder and trees/)")
     p.add_argument("--world", default="symbolic", choices=["symbolic", "sim"])
     p.add_argument("--robot", default=None, metavar="FILE",
                    help="run on the robot this robot YAML describes, through its drivers (e.g. robots/lab_hw.yaml)")
     p.add_argument("--checks", default=None, choices=["vision", "oracle"],
                    help="who answers the checks: the visual stream (the sim's default) or the ground truth (the robot's default)")
-    p.add_argument("--buffer", type=int, default=None, metavar="L", help="frames per channel of the visual stream (default 3)")
+    p.add_argument("--buffer", type=integer("--buffer", 1, 100, 3), default=None, metavar="L",
+                   help="frames per channel of the visual stream (default 3)")
     p.add_argument("--models", default=None, metavar="DIR", help="folder of the visual stream's models (default models/)")
     p.add_argument("--faults", default="", help="e.g. noop:0.3,flip:0.3 (symbolic)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed(), default=0)
     p.add_argument("--log", default=None, help="run folder (default runs/<tree>-<time>)")
-    p.add_argument("--rate", type=float, default=20.0, help="ticks per second (0: as fast as possible)")
-    p.add_argument("--max-ticks", type=int, default=100_000)
-    p.add_argument("--retries", type=int, default=10, help="repairs of one plan in a row before it gives up")
-    p.add_argument("--search-steps", type=int, default=30, help="steps one visual search may take")
+    p.add_argument("--rate", type=real("--rate", 0.01, 1000, "20", zero="as fast as possible"), default=20.0,
+                   help="ticks per second (0: as fast as possible)")
+    p.add_argument("--max-ticks", type=integer("--max-ticks", 1, 10**9, 100_000), default=100_000)
+    p.add_argument("--retries", type=integer("--retries", 0, 1000, 10), default=10, help="repairs of one plan in a row before it gives up")
+    p.add_argument("--search-steps", type=integer("--search-steps", 1, 10_000, 30), default=30, help="steps one visual search may take")
     p.add_argument("--search", choices=["policy", "scan"], default=None,
                    help="visual search in the sim world: the learned policy (default when its model loads) or the scripted scan")
     p.add_argument("--policy", default=None, metavar="PATH", help="weights of the learned search (default models/search_policy.pt)")
     p.add_argument("--planner", choices=["fast-downward", "pyperplan"])
-    p.add_argument("--plan-timeout", type=float, default=None)
+    p.add_argument("--plan-timeout", type=PLAN_TIMEOUT, default=None, metavar="S", help="seconds for reading the PDDL, and for each plan (default 30)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
     p.add_argument("--quiet", action="store_true", help="no live view or event lines")
 
     p = sub.add_parser("sim", help="the simulated lab: datasets, camera views, serving it as a robot")
     sim = p.add_subparsers(dest="sim_command", required=True, parser_class=_Parser)
     q = sim.add_parser("dataset", help="write RGB, depth and annotations of random scenes")
-    q.add_argument("--n", type=int, required=True, help="number of images")
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--n", type=integer("--n", 1, 10**6, 100), required=True, help="number of images")
+    q.add_argument("--seed", type=seed(), default=0)
     q.add_argument("--out", required=True)
     q.add_argument("--width", type=int, default=320, choices=[320, 640])
+    q.add_argument("--views", choices=["random", "tasks"], default="random",
+                   help="random: viewpoints of random scenes; tasks: what lab task runs see at their checks (320x240)")
     q = sim.add_parser("view", help="write what the camera sees from a few poses as PNG")
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--seed", type=seed(), default=0)
     q.add_argument("--out", required=True)
     q = sim.add_parser("serve", help="run the lab in real time behind the real robot's protocols (P2OS, PTU-46, rosbridge)")
-    q.add_argument("--seed", type=int, default=0, help="the lab of this seed, as `vexm run --world sim --seed N` builds it")
+    q.add_argument("--seed", type=seed(), default=0, help="the lab of this seed, as `vexm run --world sim --seed N` builds it")
     q.add_argument("--write-robot", required=True, metavar="FILE", help="robot file to write (its map goes beside it)")
     q.add_argument("--faults", default="", help="e.g. grasp_slip:0.3,base_turned:0.2 (the sim's kinds, at device events)")
-    q.add_argument("--rate", type=float, default=50.0, metavar="HZ", help="simulation steps a second (default 50)")
-    q.add_argument("--port", type=int, default=0, help="rosbridge port (default 0: any free port)")
+    q.add_argument("--rate", type=real("--rate", 1, 1000, "50"), default=50.0, metavar="HZ", help="simulation steps a second (default 50)")
+    q.add_argument("--port", type=integer("--port", 0, 65535, 9090), default=0, help="rosbridge port (default 0: any free port)")
     q.add_argument("--tree", default=None, help="arrange the lab as this tree's problem says (as `vexm run TREE --world sim`)")
     q.add_argument("--param", action="append", default=[], metavar="K=V", help="parameters of --tree")
 
@@ -101,6 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--json", action="store_true", help="print one JSON object on one line")
     cli_vision.add_eval_parsers(ev)
     cli_vision.add_bench_parser(sub)
+    cli_vision.add_export_parser(sub)
     cli_experiment.add_parsers(sub)
 
     return parser
@@ -166,7 +182,8 @@ def cmd_tree(args) -> int:
 
     from vexm_bt.trees import load_tree, parse_params
 
-    loaded = load_tree(args.tree, parse_params(args.param), planner=args.planner)
+    loaded = load_tree(args.tree, parse_params(args.param), planner=args.planner, timeout=args.plan_timeout,
+                       allow_include=args.allow_include)
     print(py_trees.display.unicode_tree(loaded.root))
     return EXIT_OK
 
@@ -202,7 +219,10 @@ def cmd_sim(args) -> int:
             raise VexmError(f"--n must be at least 1, got {args.n}", fix="e.g. --n 100")
         from vexm_bt.sim.dataset import write_dataset
 
-        write_dataset(args.n, args.seed, out, width=args.width, height=args.width * 3 // 4, progress=sys.stderr.isatty())
+        if args.views == "tasks" and args.width != 320:
+            raise VexmError("task views are taken by the lab's own camera (320x240)", fix="drop --width")
+        write_dataset(args.n, args.seed, out, width=args.width, height=args.width * 3 // 4, progress=sys.stderr.isatty(),
+                      views=args.views)
         print(f"wrote {args.n} images to {out}")
     else:
         from vexm_bt.sim.view import write_views
@@ -295,14 +315,15 @@ def cmd_train(args) -> int:
 
 
 def parse_seed_range(text: str) -> tuple[int, int]:
-    """``A:B`` -> (A, B), integers with 0 <= A < B; anything else is a VexmError."""
+    """``A:B`` -> (A, B), integers with 0 <= A < B <= 2**32; anything else is a VexmError."""
     a, sep, b = text.partition(":")
     try:
         lo, hi = int(a), int(b)
     except ValueError:
         lo = hi = None
-    if not sep or lo is None or not 0 <= lo < hi:
-        raise VexmError(f"--seeds {text!r}: expected A:B, integers with 0 <= A < B", fix="e.g. --seeds 1000000:1000100")
+    if not sep or lo is None or not 0 <= lo < hi <= SEED_MAX + 1:
+        raise VexmError(f"--seeds {text!r}: expected A:B, integers with 0 <= A < B <= {SEED_MAX + 1}",
+                        fix="e.g. --seeds 1000000:1000100")
     return lo, hi
 
 
@@ -337,6 +358,7 @@ def cmd_eval(args) -> int:
 
 _COMMANDS = {"plan": cmd_plan, "goals": cmd_goals, "tree": cmd_tree, "run": cmd_run, "sim": cmd_sim,
              "train": cmd_train, "eval": cmd_eval, "bench": lambda args: cli_vision.cmd_bench(args),
+             "export": lambda args: cli_vision.cmd_export(args),
              **dict.fromkeys(cli_experiment.COMMANDS, cli_experiment.cmd)}
 
 

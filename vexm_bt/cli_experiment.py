@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from vexm_bt.cli_numbers import integer
 from vexm_bt.errors import VexmError
 
 COMMANDS = ("experiment", "report", "replay")
@@ -16,12 +17,12 @@ EXIT_OK, EXIT_FAILED = 0, 1
 def add_parsers(sub) -> None:
     p = sub.add_parser("experiment", help="run a lab task over many episodes in the sim world, with faults; resumable")
     p.add_argument("--task", required=True, choices=["bring", "putaway"])
-    p.add_argument("--episodes", type=int, required=True, metavar="N")
+    p.add_argument("--episodes", type=integer("--episodes", 1, 100_000, 20), required=True, metavar="N")
     p.add_argument("--faults", default=None, metavar="SPEC",
                    help="kind:P,... with P the share of episodes each kind hits, once (default: every sim fault kind at 0.3)")
     p.add_argument("--seeds", required=True, metavar="A:B", help="scene seeds A..B-1, cycled when N > B-A")
     p.add_argument("--out", required=True, metavar="DIR", help="the experiment folder (reopened to resume)")
-    p.add_argument("--workers", type=int, default=1, metavar="K", help="episodes in K worker processes")
+    p.add_argument("--workers", type=integer("--workers", 1, 256, 2), default=1, metavar="K", help="episodes in K worker processes")
     p.add_argument("--ray", default=None, metavar="ADDRESS", help="spread episodes over a Ray cluster (extra 'ray'; 'local' starts one)")
     p.add_argument("--checks", default="vision", choices=["vision", "oracle"], help="who answers the checks (as vexm run)")
     p.add_argument("--search", default="scan", choices=["scan", "policy"], help="the visual search (as vexm run)")
@@ -116,7 +117,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_replay(args: argparse.Namespace) -> int:
     from vexm_bt.replay import replay
 
-    if args.speed < 0:
+    if not args.speed >= 0:  # also refuses nan
         raise VexmError(f"--speed must be 0 or more, got {args.speed}", fix="e.g. --speed 2 (0: as fast as possible)")
     replay(Path(args.run_dir), speed=args.speed, step=args.step)
     return EXIT_OK

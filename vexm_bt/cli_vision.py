@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import shlex
 import sys
@@ -25,6 +26,10 @@ def add_train_parsers(train) -> None:
         q.add_argument("--iterations", type=int, default=6000 if name == "detector" else 3000)
         q.add_argument("--batch-size", type=int, default=4)
         q.add_argument("--lr", type=float, default=2e-3)
+        q.add_argument("--warmup", type=int, default=200, help="iterations of linear learning-rate warm-up")
+        if name == "detector":
+            q.add_argument("--init", default=None, metavar="DIR",
+                           help="start from the detectors in this models folder (fine-tuning on new data); default: from scratch")
         q.add_argument("--seed", type=int, default=0)
         q.add_argument("--threads", type=int, default=1, help="torch threads: the cores free for this job (default 1)")
         q.add_argument("--out", default="models", help="folder of the weights and manifests")
@@ -36,6 +41,9 @@ def add_train_parsers(train) -> None:
     q.add_argument("--out", default="models")
     q = train.add_parser("relations", help="train the relation model (networks and ARD-NMF priors) on perceived scenes")
     q.add_argument("--scenes", default=None, metavar="A:B", help="scene seeds (default: 400 from the reserved training range)")
+    q.add_argument("--task-views", type=int, default=0, metavar="N",
+                   help="also N views lab task runs take at their checks (as vexm sim dataset --views tasks)")
+    q.add_argument("--task-seed", type=int, default=0, help="seed of the task runs of --task-views")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", default="models")
 
@@ -44,6 +52,8 @@ def add_eval_parsers(ev) -> None:
     for name, what in (("detector", "mAP@0.5 of both detectors"), ("relations", "relation accuracy (the paper's Table III)")):
         q = ev.add_parser(name, help=f"{what} on scenes from seeds A..B-1, against the simulator's ground truth")
         q.add_argument("--seeds", required=True, metavar="A:B")
+        q.add_argument("--views", choices=["random", "tasks"], default="random",
+                       help="random: 4 random viewpoints of each scene; tasks: the check views of one random lab task run per seed")
         q.add_argument("--models", default=None, metavar="DIR", help="folder of the models (default models/)")
         q.add_argument("--json", action="store_true", help="print one JSON object on one line")
 
@@ -62,6 +72,25 @@ def add_bench_parser(sub) -> None:
     q.add_argument("--json", action="store_true")
 
 
+def add_export_parser(sub) -> None:
+    p = sub.add_parser("export", help="write a model in another engine's format")
+    export = p.add_subparsers(dest="export_command", required=True, parser_class=type(p))
+    q = export.add_parser("onnx", help="the detectors' backbone for ONNX Runtime (the stream's fast engine)")
+    q.add_argument("--models", default="models", metavar="DIR", help="folder of detector_objects.pt; the file goes beside it")
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    try:
+        import onnx  # noqa: F401  (torch's exporter writes the graph with it)
+    except ImportError:
+        raise VexmError("exporting needs the onnx package", fix='pip install -e ".[fast]"') from None
+    from vexm_bt.vision.onnx_backbone import export
+
+    manifest = export(Path(args.models), command="vexm " + shlex.join(args.argv))
+    print(json.dumps({"file": manifest["file"], "bytes": manifest["bytes"], "exported_from_sha256": manifest["exported_from_sha256"]}))
+    return EXIT_OK
+
+
 def _folder(path: str) -> Path:
     out = Path(path)
     if out.exists() and not out.is_dir():
@@ -77,13 +106,15 @@ def cmd_train(args: argparse.Namespace) -> int:
     command = "vexm " + shlex.join(args.argv)
     out = _folder(args.out)
     if args.train_command in ("detector", "hands"):
-        if args.iterations < 1 or args.batch_size < 1 or args.lr <= 0 or args.threads < 1:
-            raise VexmError("--iterations, --batch-size and --threads must be at least 1 and --lr positive", fix="e.g. --iterations 6000")
+        if args.iterations < 1 or args.batch_size < 1 or not args.lr > 0 or args.threads < 1 or args.warmup < 0:
+            raise VexmError("--iterations, --batch-size and --threads must be at least 1, --warmup at least 0 and --lr positive",
+                            fix="e.g. --iterations 6000 --warmup 200")
         from vexm_bt.vision.train_detector import DetectorTrainConfig, train_detector
 
         kind = "objects" if args.train_command == "detector" else "hands"
         cfg = DetectorTrainConfig(kind=kind, data=[str(d) for d in args.data], val_data=args.val_data, iterations=args.iterations,
-                                  batch_size=args.batch_size, lr=args.lr, seed=args.seed, threads=args.threads)
+                                  batch_size=args.batch_size, lr=args.lr, seed=args.seed, threads=args.threads,
+                                  warmup=args.warmup, init=getattr(args, "init", None))
         manifest = train_detector(cfg, out, command=command, progress=_progress(args))
         print(json.dumps({"file": manifest["file"], "metrics": manifest["metrics"]}), flush=True)
     elif args.train_command == "dpm":
@@ -99,8 +130,15 @@ def cmd_train(args: argparse.Namespace) -> int:
         from vexm_bt.vision.stream import VisualStream
 
         lo, hi = parse_seed_range(args.scenes) if args.scenes else (TRAIN_SCENES_START, TRAIN_SCENES_START + 400)
+        if args.task_views < 0:
+            raise VexmError(f"--task-views must be at least 0, got {args.task_views}", fix="e.g. --task-views 600")
         stream = VisualStream(out, buffer=1, with_relations=False)
-        manifest = train_relations(range(lo, hi), out, stream, args.seed, command, progress=_progress(args))
+        extra = ()
+        if args.task_views:
+            from vexm_bt.sim.task_views import task_views
+
+            extra = itertools.islice(task_views(args.task_seed), args.task_views)
+        manifest = train_relations(range(lo, hi), out, stream, args.seed, command, progress=_progress(args), extra_views=extra)
         print(json.dumps({"file": manifest["file"], "views": manifest["views"], "nmf_rank": manifest["nmf_rank"]}), flush=True)
     return EXIT_OK
 
@@ -124,14 +162,14 @@ def cmd_eval(args: argparse.Namespace, lo: int, hi: int) -> int:
     stream = VisualStream(args.models, buffer=1, with_relations=args.eval_command == "relations")
     progress = sys.stderr.isatty()
     if args.eval_command == "relations":
-        result = evaluate_relations(range(lo, hi), stream, progress)
+        result = evaluate_relations(range(lo, hi), stream, progress, views=args.views)
         if args.json:
             print(json.dumps({k: result[k] for k in ("relations", "average", "n")}))
         else:
             print(f"relation accuracy on {hi - lo} scenes (seeds {lo}:{hi}), {result['n']} atoms")
             print(format_relation_table(result))
     else:
-        result = evaluate_detectors(range(lo, hi), stream, progress)
+        result = evaluate_detectors(range(lo, hi), stream, progress, views=args.views)
         if args.json:
             print(json.dumps(result))
         else:

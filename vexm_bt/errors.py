@@ -20,6 +20,14 @@ class VexmError(Exception):
         fix = f" (fix: {self.fix})" if self.fix else ""
         return f"{where}{self.message}{fix}"
 
+    def __reduce__(self):
+        # keeps source, line and fix when the error crosses a process (the planner's child process)
+        return _rebuild, (type(self), self.message, self.source, self.line, self.fix)
+
+
+def _rebuild(cls: type[VexmError], message: str, source: str | None, line: int | None, fix: str | None) -> VexmError:
+    return cls(message, source=source, line=line, fix=fix)
+
 
 class PlanningError(VexmError):
     """The planner could not produce a plan (unsolvable, unsupported feature, timeout)."""

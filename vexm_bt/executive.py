@@ -45,6 +45,7 @@ class Executive:
             node.setup(runtime=self.runtime)
 
     def tick(self) -> Status:
+        self.runtime.log.tick = self.ticks + 1  # the events this tick writes carry its number (vexm replay's tick)
         self.root.tick_once()
         self.ticks += 1
         return self.root.status

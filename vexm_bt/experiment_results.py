@@ -15,9 +15,20 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+from vexm_bt import jsonshape
 from vexm_bt.errors import VexmError
+from vexm_bt.jsonshape import BOOL, COUNT, INT, NUMBER, OBJECT, STR, STRS
 
 RESULTS = "results.jsonl"
+
+# what the report and the totals read of a result line and of its run summary (vexm run --json)
+RECORD = {"episode": STR, "object": STR, "summary": OBJECT}
+RECORD_OPTIONAL = {"index": INT, "source": STR, "seed": INT, "faults": STRS, "config": STR}
+SUMMARY = {"success": BOOL, "wall_s": NUMBER, "ticks": NUMBER, "actions_executed": NUMBER, "checks": NUMBER}
+SUMMARY_OPTIONAL = {k: COUNT for k in ("faults_injected", "faults_detected", "faults_recovered", "false_alarms",
+                                       "failures_detected", "searches", "replans")}
+SUMMARY_OPTIONAL["faults"] = jsonshape.list_of(OBJECT, "a list of objects")
+FAULT = {"kind": STR, "detected": BOOL, "recovered": BOOL}
 
 
 def read_results(folder: Path, config_id: str | None = None) -> list[dict[str, Any]]:
@@ -27,18 +38,23 @@ def read_results(folder: Path, config_id: str | None = None) -> list[dict[str, A
         return []
     if not path.is_file():
         raise VexmError(f"{RESULTS} is not a file", source=str(path), fix="remove it, or choose another --out")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise VexmError(f"unreadable: {exc}", source=str(path), fix="repair or remove it, or give another folder") from None
     out, seen = [], set()
-    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+    for n, line in enumerate(text.splitlines(), 1):
         if not line.strip():
             continue
         try:
             record = json.loads(line)
-            episode, summary = record["episode"], record["summary"]
-            if not isinstance(summary, dict):
-                raise TypeError
-        except (json.JSONDecodeError, KeyError, TypeError):
-            raise VexmError("not a result line of vexm experiment", source=str(path), line=n,
+        except (ValueError, RecursionError):  # not JSON, a number of thousands of digits, deep nesting
+            record = None
+        why = record_problem(record)
+        if why:
+            raise VexmError(f"not a result line of vexm experiment: {why}", source=str(path), line=n,
                             fix="delete that line (its episode runs again), or choose another --out") from None
+        episode = record["episode"]
         if config_id is not None and record.get("config") != config_id:
             raise VexmError("this result comes from a different experiment configuration", source=str(path), line=n,
                             fix="run with the options recorded in experiment.json, or choose another --out")
@@ -46,6 +62,26 @@ def read_results(folder: Path, config_id: str | None = None) -> list[dict[str, A
             seen.add(episode)
             out.append(record)
     return out
+
+
+def record_problem(record: Any) -> str | None:
+    """What is wrong with a parsed result line, or None."""
+    if not isinstance(record, dict):
+        return "expected a JSON object"
+    why = jsonshape.problem(record, RECORD, RECORD_OPTIONAL)
+    if why:
+        return f"a line {why}"
+    episode = record["episode"]
+    if episode in ("", ".", "..") or "/" in episode or "\\" in episode:
+        return f"its episode {jsonshape.shown(episode)} is not a folder name"  # it names episodes/<episode>/
+    why = jsonshape.problem(record["summary"], SUMMARY, SUMMARY_OPTIONAL)
+    if why:
+        return f"a summary {why}"
+    for fault in record["summary"].get("faults", []):
+        why = jsonshape.problem(fault, FAULT)
+        if why:
+            return f"a fault of its summary {why}"
+    return None
 
 
 def append_result(folder: Path, record: dict[str, Any]) -> None:

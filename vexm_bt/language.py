@@ -12,6 +12,7 @@ from pathlib import Path
 
 import yaml
 
+from vexm_bt import textfiles, yamlfiles
 from vexm_bt.atoms import Literal, parse_literal
 from vexm_bt.errors import VexmError
 from vexm_bt.planning.steps import ActionKind
@@ -54,7 +55,7 @@ def load_language(domain_path: Path, predicates: set[str], actions: dict[str, li
     if not path.exists():
         return Language()
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        data = yamlfiles.load(textfiles.read_text(path, "language file"), str(path)) or {}
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         raise VexmError(
@@ -69,7 +70,7 @@ def load_language(domain_path: Path, predicates: set[str], actions: dict[str, li
     if unknown_keys:
         raise VexmError(f"unknown key {sorted(unknown_keys)[0]!r}", source=str(path), fix="use 'predicates' and 'actions'")
     internal = set()
-    for name, role in (data.get("predicates") or {}).items():
+    for name, role in _mapping(data.get("predicates"), "'predicates'", path).items():
         name = str(name).lower()
         if name not in predicates:
             raise VexmError(f"predicate {name!r} is not in the domain", source=str(path), fix=f"use one of {sorted(predicates)}")
@@ -78,11 +79,11 @@ def load_language(domain_path: Path, predicates: set[str], actions: dict[str, li
         if role == "internal":
             internal.add(name)
     infos: dict[str, ActionInfo] = {}
-    for name, spec in (data.get("actions") or {}).items():
+    for name, spec in _mapping(data.get("actions"), "'actions'", path).items():
         name = str(name).lower()
         if name not in actions:
             raise VexmError(f"action {name!r} is not in the domain", source=str(path), fix=f"use one of {sorted(actions)}")
-        spec = spec or {}
+        spec = _mapping(spec, f"action {name!r}", path)
         try:
             kind = ActionKind(spec.get("kind", "supply"))
         except ValueError:
@@ -94,9 +95,22 @@ def load_language(domain_path: Path, predicates: set[str], actions: dict[str, li
             raise VexmError(
                 f"action {name!r}: primal {primal!r} is not a parameter", source=str(path), fix=f"use one of {actions[name]}"
             )
-        fault = tuple(_fault_literal(text, name, predicates, actions[name], path) for text in spec.get("fault", []))
+        faults = spec.get("fault") or []
+        if not isinstance(faults, list):
+            raise VexmError(f"action {name!r}: fault must be a list of literals", source=str(path),
+                            fix='write fault: ["(not (holding ?r ?x))", ...]')
+        fault = tuple(_fault_literal(text, name, predicates, actions[name], path) for text in faults)
         infos[name] = ActionInfo(kind, primal, fault)
     return Language(str(path), frozenset(internal), infos)
+
+
+def _mapping(value, what: str, path: Path) -> dict:
+    """A mapping of the file (absent: empty); anything else is an error, not an AttributeError later."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise VexmError(f"{what} must be a mapping, got {type(value).__name__}", source=str(path), fix="write name: value pairs under it")
+    return value
 
 
 def _fault_literal(text: str, action: str, predicates: set[str], params: list[str], path: Path) -> Literal:

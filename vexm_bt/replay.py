@@ -17,7 +17,8 @@ from typing import Any
 
 from py_trees.common import Status
 
-from vexm_bt.eventlog import load_events
+from vexm_bt.errors import VexmError
+from vexm_bt.eventlog import count_event, load_numbered
 from vexm_bt.view import Snapshot, format_event
 
 _END = {"success": Status.SUCCESS, "failure": Status.FAILURE}
@@ -29,26 +30,28 @@ class ReplayState:
     def __init__(self, title: str):
         self.title = title
         self.plans: dict[Any, dict[str, Any]] = {}  # plan id -> goal, steps, step statuses, status
-        self.step = self.search = None
+        self.step: str | None = None
+        self.search: dict[str, Any] | None = None  # as the live view's: target, policy, step, budget, action, p
         self.check: dict[str, Any] | None = None
         self.recent: deque[dict[str, Any]] = deque(maxlen=12)
         self.stats: Counter[str] = Counter()
         self.done: Status = Status.RUNNING
-        self.count = 0
+        self.count = 0  # events applied
+        self.tick = 0  # the run's tick: each event records it (a log from before ticks were logged shows 0)
 
     def apply(self, e: dict[str, Any]) -> None:
         kind = e["event"]
         self.count += 1
+        self.tick = e.get("tick", self.tick)
         self.recent.append(e)
+        count_event(self.stats, e)
         plan = self.plans.get(e.get("plan"))
         if kind in ("plan", "replan"):
             old = self.plans.get(e["plan"], {})
             self.plans[e["plan"]] = {"goal": " ".join(e["goal"]), "steps": list(e["steps"]), "marks": {},
                                      "status": old.get("status", Status.INVALID)}
-            self.stats["replans"] += kind == "replan"
         elif kind == "action_start":
             self.step, self.search = e["step"], None
-            self.stats["actions"] += 1
             if plan is not None:
                 plan["status"] = Status.RUNNING
                 plan["marks"][e["step"]] = Status.RUNNING
@@ -56,23 +59,19 @@ class ReplayState:
             plan["marks"][e["step"]] = Status.FAILURE
         elif kind == "check":
             self.check = e
-            self.stats["checks"] += 1
-            self.stats["failures"] += not e["holds"]
             if plan is not None:
                 plan["status"] = Status.SUCCESS if e["phase"] == "goal" and e["holds"] else Status.RUNNING
                 if e["phase"] != "goal":
                     plan["marks"][e["step"]] = Status.FAILURE if not e["holds"] else (
                         Status.SUCCESS if e["phase"] == "post" else plan["marks"].get(e["step"], Status.RUNNING))
         elif kind == "search_start":
-            self.search = f"{e.get('target')} ({e.get('policy', '?')}, budget {e.get('budget', '?')})"
-            self.stats["searches"] += 1
-        elif kind == "search_step":
-            self.search = f"{e.get('target')}: step {e.get('step')} {e.get('action', '')} p={e.get('p', 0):.2f}"
+            self.search = {k: e.get(k) for k in ("target", "policy", "budget")}
+        elif kind == "search_step" and self.search is not None:
+            self.search.update({k: e.get(k) for k in ("target", "step", "action", "p")})
         elif kind == "search_end":
-            self.search = f"{e.get('target')}: {'found' if e.get('found') else 'not found'} after {e.get('steps')} steps"
-        elif kind == "fault":
-            self.stats["faults"] += 1
+            self.search = None  # as in the live view: a search is shown while it runs
         elif kind == "task_end":
+            self.tick = e.get("ticks", self.tick)
             self.done = _END.get(e.get("status"), Status.INVALID)
             for p in self.plans.values():
                 if p["status"] is Status.RUNNING and self.done is not Status.SUCCESS:
@@ -86,7 +85,7 @@ class ReplayState:
         return {"name": self.title, "status": self.done, "feedback": "", "children": plans}
 
     def snapshot(self) -> Snapshot:
-        return Snapshot(self.title, self.count, self.tree(), self.step, self.check, None, self.search, list(self.recent),
+        return Snapshot(self.title, self.tick, self.tree(), self.step, self.check, None, self.search, list(self.recent),
                         dict(self.stats))
 
 
@@ -122,6 +121,8 @@ def _pace(events: list[dict[str, Any]], speed: float, step: bool, wait):
             if answer is False:
                 return
             step = answer is True
+            if not step:
+                speed = 0.0  # the end of input: the rest plays without waiting
         elif speed > 0 and previous is not None:
             gap = (e["t"] - previous) / speed
             if gap > 0:
@@ -130,9 +131,28 @@ def _pace(events: list[dict[str, Any]], speed: float, step: bool, wait):
         yield e
 
 
+MAX_WAIT_S = 24 * 3600.0  # a longer wait between two events is a broken timestamp, not a pause worth sitting through
+
+
+def check_pace(path: Path, numbered: list[tuple[int, dict[str, Any]]], speed: float) -> None:
+    """Refuse a log whose timestamps would make the replay wait longer than MAX_WAIT_S at ``speed``."""
+    if not speed > 0:
+        return
+    previous = None
+    for n, e in numbered:
+        if previous is not None and (e["t"] - previous) / speed > MAX_WAIT_S:
+            raise VexmError(f"t jumps from {previous:g} to {e['t']:g} s: at --speed {speed:g} the replay would wait "
+                            f"{(e['t'] - previous) / speed:.3g} s here", source=str(path), line=n,
+                            fix="repair that line's t, or replay with --speed 0 (no waiting) or --step")
+        previous = e["t"]
+
+
 def replay(run_dir: Path, speed: float = 1.0, step: bool = False, out=None) -> int:
     """Play ``run_dir/events.jsonl``; the number of events shown. The whole log is checked before any is shown."""
-    events = load_events(run_dir)
+    path, numbered = load_numbered(run_dir)
+    if not step:
+        check_pace(path, numbered, speed)
+    events = [e for _, e in numbered]
     out = out or sys.stdout
     if out.isatty():
         from rich.live import Live

@@ -15,6 +15,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from vexm_bt.errors import VexmError
+from vexm_bt.report_monitor import monitor_tables
 from vexm_bt.report_stats import Table, compute
 
 MAX_MAPS = 10  # mental maps in the strip
@@ -70,7 +72,7 @@ def mental_map_strip(folder: Path, records: list[dict[str, Any]]) -> tuple[str |
     fault that wrote mental maps; failing that, the first with a detected failure."""
     ordered = sorted(records, key=lambda r: r.get("index", 0))
     for r in [r for r in ordered if r["summary"].get("faults_recovered")] + [r for r in ordered if r["summary"].get("failures_detected")]:
-        maps = sorted((folder / "episodes" / r["episode"] / "mental_maps").glob("*.png"))
+        maps = sorted(p for p in (folder / "episodes" / r["episode"] / "mental_maps").glob("*.png") if p.is_file())
         if maps:
             step = max(1, len(maps) // MAX_MAPS)
             return r["episode"], maps[::step][:MAX_MAPS]
@@ -79,7 +81,9 @@ def mental_map_strip(folder: Path, records: list[dict[str, Any]]) -> tuple[str |
 
 def render_html(title: str, totals_text: str, tables: list[Table], figures: dict[str, Path], strip: tuple[str | None, list[Path]]) -> str:
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title><style>"
-             "body{font-family:sans-serif;margin:2em;max-width:1200px}table{border-collapse:collapse;margin-bottom:1em}"
+             # the totals are long lines: wrapped, not run off the right edge; so are long titles and wide figures
+             "body{font-family:sans-serif;margin:2em;max-width:1200px}pre{white-space:pre-wrap;overflow-wrap:anywhere}"
+             "h1{overflow-wrap:anywhere}figure img{max-width:100%}table{border-collapse:collapse;margin-bottom:1em}"
              "td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}td:first-child,th:first-child{text-align:left}"
              ".strip{display:flex;gap:6px;overflow-x:auto}.strip figure{margin:0;font-size:11px}.strip img{height:160px}"
              "</style></head><body>", f"<h1>{html.escape(title)}</h1><pre>{html.escape(totals_text)}</pre><h2>Figures</h2>"]
@@ -107,17 +111,24 @@ def write_report(folder: Path) -> Report:
     config_path = folder / "experiment.json"
     try:
         config = json.loads(config_path.read_text(encoding="utf-8")) if config_path.is_file() else None
-    except (OSError, json.JSONDecodeError):
+    except (OSError, ValueError, RecursionError):
         config = None  # the report does not need it: only the title uses it
+    if not isinstance(config, dict):
+        config = None  # the same for one of the wrong shape (a list, a number)
     by_key = {t.key: t for t in tables}
+    shown = tables + monitor_tables(raw["monitor_quality"])  # their numbers go to --json as one block, not as rows
     out = folder / "figures"
-    out.mkdir(exist_ok=True)
-    figures = draw_all(by_key, raw, out)
-    totals_text = format_totals(totals, config)
-    text = "\n\n".join([totals_text, *(format_table(t) for t in tables)])
-    title = f"vexm experiment {folder.name}" + (f" ({config.get('task')})" if config else "")
-    strip = mental_map_strip(folder, read_results(folder))
     page = folder / "report.html"
-    page.write_text(render_html(title, totals_text, tables, figures, strip), encoding="utf-8")
-    numbers = {"totals": totals, **{t.key: t.rows for t in tables}}
+    try:
+        out.mkdir(exist_ok=True)
+        figures = draw_all(by_key, raw, out)
+        totals_text = format_totals(totals, config)
+        title = f"vexm experiment {folder.name}" + (f" ({config.get('task')})" if config else "")
+        strip = mental_map_strip(folder, read_results(folder))
+        page.write_text(render_html(title, totals_text, shown, figures, strip), encoding="utf-8")
+    except OSError as exc:  # figures/ or report.html is a file or a folder in the way, or the folder is read-only
+        raise VexmError(f"cannot write the report: {exc.strerror or exc}", source=str(exc.filename or folder),
+                        fix="make the folder writable and remove what is in the way of figures/ and report.html") from None
+    text = "\n\n".join([totals_text, *(format_table(t) for t in shown)])
+    numbers = {"totals": totals, **{t.key: t.rows for t in tables}, "monitor_quality": raw["monitor_quality"]}
     return Report(text, numbers, figures, page)

@@ -33,6 +33,19 @@ def _empty(ax, text: str) -> None:
     ax.set_yticks([])
 
 
+ZERO_Y = -0.015  # zero bars are drawn as a line just under 0: a bar of height 0 is otherwise invisible
+FEW = 10  # with fewer samples a box plot also shows every sample (a box of one sample is a flat line)
+
+
+def _bar(ax, x: float, height: float | None, width: float, color, label: str | None = None) -> None:
+    """One bar; at 0 (or no value) a thick line of the bar's colour at the axis, so that a 0 reads as 0, not as missing."""
+    height = height or 0.0
+    ax.bar(x, height, width, color=color, label=label)
+    if height == 0.0:
+        ax.plot([x - width / 2, x + width / 2], [ZERO_Y, ZERO_Y], color=color, linewidth=3, solid_capstyle="butt",
+                clip_on=False)
+
+
 def failure_histogram(table: Table, path: Path) -> Path:
     """Grouped bars: one group per action type, one bar per object the action was about (a colour per object)."""
     actions = sorted({r["action"] for r in table.rows})
@@ -50,9 +63,9 @@ def failure_histogram(table: Table, path: Path) -> Path:
             x = i + (j - (len(rows) - 1) / 2) * width
             label = None if r["object"] in labelled else r["object"]
             labelled.add(r["object"])
-            ax.bar(x, r["p_failure"] or 0.0, width, color=colour[r["object"]], label=label)
+            _bar(ax, x, r["p_failure"], width, colour[r["object"]], label)
     ax.set_xticks(range(len(actions)), actions, rotation=30, ha="right")
-    ax.set_ylim(0, 1.05)
+    ax.set_ylim(2 * ZERO_Y, 1.05)
     ax.set_ylabel("P(failure)")
     ax.set_title("Failures per action and object")
     if objects:
@@ -66,11 +79,11 @@ def recovery_histogram(table: Table, path: Path) -> Path:
     if not rows:
         _empty(ax, "no failure detected")
     else:
-        ax.bar(range(len(rows)), [r["ratio"] or 0.0 for r in rows], color="tab:green")
         for i, r in enumerate(rows):
+            _bar(ax, i, r["ratio"], 0.8, "tab:green")
             ax.text(i, (r["ratio"] or 0.0) + 0.02, f"{r['recovered']}/{r['failures']}", ha="center", fontsize=8)
         ax.set_xticks(range(len(rows)), [r["action"] for r in rows], rotation=30, ha="right")
-        ax.set_ylim(0, 1.12)
+        ax.set_ylim(2 * ZERO_Y, 1.12)
     ax.set_ylabel("recovered / failed")
     ax.set_title("Recovery success per action type")
     return _save(fig, path)
@@ -79,12 +92,11 @@ def recovery_histogram(table: Table, path: Path) -> Path:
 def task_success(table: Table, path: Path) -> Path:
     rows = table.rows
     fig, ax = plt.subplots(figsize=(6, 4))
-    colors = ["tab:grey" if r["object"] == "all" else "tab:blue" for r in rows]
-    ax.bar(range(len(rows)), [r["success_rate"] or 0.0 for r in rows], color=colors)
     for i, r in enumerate(rows):
+        _bar(ax, i, r["success_rate"], 0.8, "tab:grey" if r["object"] == "all" else "tab:blue")
         ax.text(i, (r["success_rate"] or 0.0) + 0.02, f"{r['successes']}/{r['episodes']}", ha="center", fontsize=8)
     ax.set_xticks(range(len(rows)), [r["object"] for r in rows], rotation=30, ha="right")
-    ax.set_ylim(0, 1.12)
+    ax.set_ylim(2 * ZERO_Y, 1.12)
     ax.set_ylabel("success rate")
     ax.set_title("Task success")
     return _save(fig, path)
@@ -97,6 +109,9 @@ def _boxes(data: dict[str, list[float]], path: Path, title: str, ylabel: str) ->
         _empty(ax, "no timings")
     else:
         ax.boxplot([data[k] for k in names])
+        for i, k in enumerate(names, 1):
+            if len(data[k]) < FEW:
+                ax.scatter([i] * len(data[k]), data[k], s=14, color="tab:blue", alpha=0.7, zorder=3)
         ax.set_xticks(range(1, len(names) + 1), names, rotation=30, ha="right")
     ax.set_ylabel(ylabel)
     ax.set_title(title)

@@ -18,8 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from vexm_bt.errors import VexmError
-from vexm_bt.eventlog import load_events
+from vexm_bt.eventlog import load_numbered
 from vexm_bt.experiment_results import RESULTS, aggregate, read_results
+from vexm_bt.monitor_quality import score_run, summarise
 
 RELATIONS = "relations.json"
 
@@ -94,8 +95,8 @@ def _ratio(a: int, b: int) -> float | None:
     return round(a / b, 4) if b else None
 
 
-def load_folder(folder: Path) -> tuple[list[dict[str, Any]], dict[str, list[dict[str, Any]]]]:
-    """The finished episodes (by index) and each one's events."""
+def load_folder(folder: Path) -> tuple[list[dict[str, Any]], dict[str, list[dict[str, Any]]], dict[str, list[int]]]:
+    """The finished episodes (by index), each one's events and their line numbers (for errors found later)."""
     if not folder.is_dir():
         raise VexmError("not a folder", source=str(folder), fix="give the --out folder of vexm experiment")
     if not (folder / RESULTS).is_file():
@@ -103,19 +104,24 @@ def load_folder(folder: Path) -> tuple[list[dict[str, Any]], dict[str, list[dict
     records = sorted(read_results(folder), key=lambda r: r.get("index", 0))
     if not records:
         raise VexmError("no finished episode yet", source=str(folder / RESULTS), fix="run vexm experiment on this folder first")
-    events = {}
+    events, lines = {}, {}
     for r in records:
         run = folder / "episodes" / r["episode"]
         if not (run / "events.jsonl").is_file():
             raise VexmError(f"episode {r['episode']} is in {RESULTS} but its events.jsonl is missing", source=str(run),
                             fix=f"delete its line from {RESULTS} and run vexm experiment again (it runs again)")
-        events[r["episode"]] = load_events(run)
-    return records, events
+        numbered = load_numbered(run)[1]
+        events[r["episode"]], lines[r["episode"]] = [e for _, e in numbered], [n for n, _ in numbered]
+    return records, events, lines
+
+
+def _log(folder: Path, record: dict[str, Any]) -> Path:
+    return folder / "episodes" / record["episode"] / "events.jsonl"
 
 
 def compute(folder: Path) -> tuple[dict[str, Any], list[Table], dict[str, Any]]:
-    """(totals, tables, raw values for the figures) of an experiment folder."""
-    records, events = load_folder(folder)
+    """(totals, tables, raw values for the figures and the monitor-quality block) of an experiment folder."""
+    records, events, lines = load_folder(folder)
     tables = [_success(records), _task_time(records)]
     checks = [e for evs in events.values() for e in evs if e["event"] == "check"]
     tables.append(_check_time(checks))
@@ -127,6 +133,8 @@ def compute(folder: Path) -> tuple[dict[str, Any], list[Table], dict[str, Any]]:
     raw = {
         "task_s": {r["object"]: [] for r in records},
         "check_ms": defaultdict(list),
+        "monitor_quality": summarise({r["episode"]: score_run(events[r["episode"]], str(_log(folder, r)), lines[r["episode"]])
+                                      for r in records}),
     }
     for r in records:
         raw["task_s"][r["object"]].append(float(r["summary"]["wall_s"]))
@@ -234,7 +242,7 @@ def _relations(folder: Path) -> Table | None:
         data = json.loads(path.read_text(encoding="utf-8"))
         rows = [{"relation": k, "accuracy": round(float(v), 4)} for k, v in data["relations"].items()]
         rows.append({"relation": "average", "accuracy": round(float(data["average"]), 4)})
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError, OverflowError):
         raise VexmError("not the output of vexm eval relations --json", source=str(path),
                         fix="write it with: vexm eval relations --seeds A:B --json > " + str(path)) from None
     return Table("relations", "Relation accuracy (the paper's Table III)", ["relation", "accuracy"], rows)

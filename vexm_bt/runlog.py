@@ -5,11 +5,12 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections import deque
+from collections import Counter, deque
 from pathlib import Path
 from typing import Any
 
 from vexm_bt.errors import VexmError
+from vexm_bt.eventlog import count_event
 
 
 class RunLog:
@@ -21,6 +22,8 @@ class RunLog:
         self.recent: deque[dict[str, Any]] = deque(maxlen=recent)
         self.counts: dict[str, int] = {}
         self.listeners: list = []  # callables given each event as it is written (the plain view)
+        self.tally: Counter[str] = Counter()  # the live view's footer, counted as the replay counts
+        self.tick: int | None = None  # the executive's tick now: each event records it, so a replay counts ticks as the run did
         self._file = None
         if self.folder is not None:
             try:
@@ -33,9 +36,12 @@ class RunLog:
 
     def event(self, name: str, /, **fields: Any) -> dict[str, Any]:
         record = {"t": round(time.time() - self.started, 4), "event": name, **fields}
+        if self.tick is not None:
+            record["tick"] = self.tick
         self.recent.append(record)
         counts = self.counts
         counts[name] = counts.get(name, 0) + 1
+        count_event(self.tally, record)
         if self._file is not None:
             self._file.write(json.dumps(record, default=_plain) + "\n")
             self._file.flush()  # a crash or Ctrl-C must not lose what happened

@@ -41,7 +41,7 @@ def load_for_run(args, initial_state=None):
         raise VexmError("give either a tree file or --domain and --problem, not both", fix="drop one")
     if args.tree:
         return load_tree(args.tree, parse_params(args.param), planner=args.planner, timeout=args.plan_timeout,
-                         initial_state=initial_state)
+                         initial_state=initial_state, allow_include=getattr(args, "allow_include", ()))
     if not (args.domain and args.problem):
         raise VexmError("nothing to run", fix="give a tree file, or --domain D --problem P")
     if args.param:
@@ -100,21 +100,48 @@ def run_task(args, *, view: str = "none", world_hook: Callable[[Any], None] | No
         world_hook(world)
     folder = Path(args.log) if args.log else Path("runs") / f"{loaded.name}-{time.strftime('%Y%m%d-%H%M%S')}-s{args.seed}"
     log = RunLog(folder)
-    world.record_to(folder)
     runtime = Runtime(loaded.session, world, log, Budgets(search_steps=args.search_steps, retries=args.retries))
-    log.event("run_start", tree=str(loaded.source), params=loaded.params, world=world.name, faults=args.faults, seed=args.seed,
-              **(start_fields or {}))
-    log_plans(log, loaded.root)
-    executive = Executive(loaded.root, runtime, rate_hz=args.rate, max_ticks=args.max_ticks)
-    executive.setup()
+    executive = None
     try:
-        result = run_in_view(executive, view, log, f"vexm run {loaded.name} ({world.name})")
-    finally:
-        world.close()
+        try:
+            world.record_to(folder)
+            log.event("run_start", tree=str(loaded.source), params=loaded.params, world=world.name, faults=args.faults,
+                      seed=args.seed, **(start_fields or {}))
+            log_plans(log, loaded.root)
+            executive = Executive(loaded.root, runtime, rate_hz=args.rate, max_ticks=args.max_ticks)
+            executive.setup()
+            result = run_in_view(executive, view, log, f"vexm run {loaded.name} ({world.name})")
+        finally:
+            world.close()
+    except BaseException as exc:  # a replan past its time limit, a driver, Ctrl-C in setup: the folder still ends properly
+        end_in_error(log, exc, runtime, loaded, args, folder, executive.ticks if executive is not None else 0)
+        raise
     summary = summarise(result, runtime, loaded, args, folder)
     log.write_summary(summary)
     log.close()
     return summary
+
+
+def end_in_error(log, exc: BaseException, runtime, loaded, args, folder, ticks: int) -> None:
+    """Write the ``task_end`` (unless the executive did) and the summary of a run that raised ``exc``."""
+    from vexm_bt.executive import RunResult
+
+    interrupted = isinstance(exc, KeyboardInterrupt)
+    status = "interrupted" if interrupted else "error"
+    reason = "interrupted" if interrupted else one_line(exc)
+    wall = time.time() - log.started
+    if not log.counts.get("task_end"):
+        log.event("task_end", status=status, ticks=ticks, wall_s=round(wall, 3), reason=reason)
+    summary = summarise(RunResult(False, status, ticks, wall, interrupted, reason), runtime, loaded, args, folder)
+    summary["reason"] = reason
+    log.write_summary(summary)
+    log.close()
+
+
+def one_line(exc: BaseException) -> str:
+    text = exc.render() if isinstance(exc, VexmError) else f"{type(exc).__name__}: {exc}"
+    text = " ".join(text.split())
+    return text if len(text) <= 300 else text[:297] + "..."
 
 
 def log_plans(log, root) -> None:

@@ -241,12 +241,14 @@ def parse_task(sentence: str) -> TaskGoals:
     if not shown:
         raise fail("the sentence is empty", "say e.g. 'bring me the cup from the table'")
     task_class, p, evidence = classify(sentence)
-    guess = f"understood class '{task_class}' (p={p:.2f})"
     if not evidence:
+        # No class is reported: without a task word its probability comes from words like "me"
+        # and "the" alone ("make me a coffee" scores p=1.00 for bring), which is no understanding.
         raise fail(
-            f"{guess} but no task word",
-            "use a verb such as bring, fetch, hand, put away, store",
+            "not understood, no task word in it",
+            "ask with a verb such as bring, fetch, hand, put away, store, e.g. 'bring me the cup from the table'",
         )
+    guess = f"understood class '{task_class}' (p={p:.2f})"
     if p < MIN_PROBABILITY:
         raise fail(
             f"{guess}, below the {MIN_PROBABILITY} needed to tell bring from putaway",

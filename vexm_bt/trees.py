@@ -23,14 +23,18 @@ policy: all|one}; ``plan`` {goal: atom or list of atoms | task: sentence, name, 
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
+from collections.abc import Iterable
 from pathlib import Path
 
 import py_trees
 import yaml
 
+from vexm_bt import input_limits, textfiles, yamlfiles
 from vexm_bt.atoms import Atom, Literal, parse_literal
 from vexm_bt.errors import TreeError, VexmError
+from vexm_bt.includes import IncludeRoots
 from vexm_bt.planning.session import PlanningSession
 
 NODE_TYPES = ("sequence", "selector", "parallel", "plan", "action", "check", "search", "retry", "timeout", "include")
@@ -48,6 +52,9 @@ _FIELDS = {
 }
 _TOP = {"name", "params", "domain", "problem", "root", "description"}
 _PARAM = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
+_PARAM_FIELDS = ("default", "choices")
+# A parameter's value inside a path: one file name, never a way up or out of the folder.
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
 
 
 @dataclasses.dataclass
@@ -74,15 +81,18 @@ def parse_params(pairs: list[str] | None) -> dict[str, str]:
 
 def load_tree(
     path: str | Path, params: dict[str, str] | None = None, planner: str | None = None, timeout: float | None = None,
-    initial_state=None,
+    initial_state=None, allow_include: Iterable[str | Path] = (),
 ) -> LoadedTree:
     """Read, validate and compile a tree file; every error names the file, the line and the fix.
 
     ``initial_state(session)``, when given, replaces the problem file's ``:init`` by what it returns
     (a robot perceives its initial state; the problem file then gives only the objects).
+    ``allow_include``: folders beyond the tree's own and trees/ that includes may read from.
     """
     path = Path(path)
-    doc = _compose(path)
+    roots = IncludeRoots(path, allow_include or ())
+    budget = yamlfiles.NodeBudget()  # one budget for the tree and all it includes
+    doc = _compose(path, budget)
     top = _mapping(doc, path, "the tree file")
     for key, (knode, _) in top.items():
         if key not in _TOP:
@@ -114,7 +124,7 @@ def load_tree(
     session = PlanningSession(domain, problem, **kwargs)
     if initial_state is not None:
         session.initial_state = frozenset(initial_state(session))
-    builder = _Builder(session, planner)
+    builder = _Builder(session, planner, roots, budget)
     root = builder.build(top["root"][1], values, path)
     name = _scalar(top["name"][1], values, path) if "name" in top else path.stem
     return LoadedTree(name, root, session, values, path)
@@ -139,16 +149,17 @@ def tree_for_problem(
 # ---------------------------------------------------------------- YAML nodes with lines
 
 
-def _compose(path: Path) -> yaml.Node:
-    if not path.is_file():
-        raise TreeError("tree file not found", source=str(path), fix="give the path of a YAML tree, e.g. trees/bring_object.yaml")
+def _compose(path: Path, budget: yamlfiles.NodeBudget) -> yaml.Node:
     try:
-        node = yaml.compose(path.read_text(), Loader=yaml.SafeLoader)
+        text = textfiles.read_text(path, "tree file", missing_fix="give the path of a YAML tree, e.g. trees/bring_object.yaml")
+        node = yamlfiles.compose(text, str(path), budget)
+    except VexmError as exc:  # unreadable, not UTF-8, or past a bound: the same one line, as a TreeError
+        raise TreeError(exc.message, source=exc.source, line=exc.line, fix=exc.fix) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise TreeError(
-            f"malformed YAML: {problem}",
+            f"malformed YAML: {' '.join(problem.split())}",
             source=str(path),
             line=mark.line + 1 if mark else None,
             fix="check indentation, colons and quotes",
@@ -180,7 +191,7 @@ def _raw_scalar(node: yaml.Node, path: Path, what: str = "value") -> str:
     return str(node.value)
 
 
-def _scalar(node: yaml.Node, values: dict[str, str], path: Path, what: str = "value") -> str:
+def _scalar(node: yaml.Node, values: dict[str, str], path: Path, what: str = "value", in_path: bool = False) -> str:
     text = _raw_scalar(node, path, what)
 
     def sub(match: re.Match) -> str:
@@ -192,13 +203,20 @@ def _scalar(node: yaml.Node, values: dict[str, str], path: Path, what: str = "va
                 line=_line(node),
                 fix=f"declare it under 'params:' or use one of {sorted(values) or 'none'}",
             )
+        if in_path and not _PLAIN_NAME.fullmatch(values[name]):
+            raise TreeError(
+                f"parameter {name}={values[name]!r} goes into a file path, so it must be a plain name",
+                source=str(path),
+                line=_line(node),
+                fix=f"pass --param {name}=NAME with letters, digits, '-', '_' and '.' only (no '/', no leading '.')",
+            )
         return values[name]
 
     return _PARAM.sub(sub, text)
 
 
 def _path_value(node: yaml.Node, values: dict[str, str], path: Path) -> Path:
-    value = Path(_scalar(node, values, path, "a path"))
+    value = Path(_scalar(node, values, path, "a path", in_path=True))
     return value if value.is_absolute() else (path.parent / value)
 
 
@@ -207,6 +225,14 @@ def _resolve_params(top, given: dict[str, str], path: Path) -> dict[str, str]:
     values: dict[str, str] = {}
     for name, (knode, vnode) in declared.items():
         spec = _mapping(vnode, path, f"parameter {name!r}") if isinstance(vnode, yaml.MappingNode) else None
+        for key, (k, _) in (spec or {}).items():
+            if key not in _PARAM_FIELDS:  # a misspelt 'default' would otherwise leave the parameter without one
+                raise TreeError(
+                    f"parameter {name!r} has no field {key!r}",
+                    source=str(path),
+                    line=_line(k),
+                    fix=f"a parameter takes {' and '.join(_PARAM_FIELDS)}, e.g. {name}: {{default: x, choices: [x, y]}}",
+                )
         default = (
             _raw_scalar(spec["default"][1], path)
             if spec and "default" in spec
@@ -251,12 +277,29 @@ def _resolve_params(top, given: dict[str, str], path: Path) -> dict[str, str]:
 class _Builder:
     """Turns validated YAML nodes into behaviours; plans are compiled in document order."""
 
-    def __init__(self, session: PlanningSession, planner: str | None):
+    def __init__(self, session: PlanningSession, planner: str | None, roots: IncludeRoots, budget: yamlfiles.NodeBudget):
         self.session, self.planner = session, planner
+        self.roots, self.budget = roots, budget
         self.state: frozenset[Atom] = session.initial_state
-        self.including: list[Path] = []
+        self.including: list[str] = []  # resolved paths of the files being included, outermost first
+        self.depth, self.max_depth = 0, input_limits.DEPTH.value()
 
     def build(self, node: yaml.Node, values: dict[str, str], path: Path) -> py_trees.behaviour.Behaviour:
+        # Counted across includes; it also keeps this recursive builder well inside Python's stack.
+        if self.depth >= self.max_depth:
+            raise TreeError(
+                f"behaviours are nested more than {self.max_depth} deep",
+                source=str(path),
+                line=_line(node),
+                fix=f"put steps side by side in one sequence instead of nesting them, or {input_limits.DEPTH.fix(self.max_depth)}",
+            )
+        self.depth += 1
+        try:
+            return self._build(node, values, path)
+        finally:
+            self.depth -= 1
+
+    def _build(self, node: yaml.Node, values: dict[str, str], path: Path) -> py_trees.behaviour.Behaviour:
         fields = _mapping(node, path, "a tree node")
         if len(fields) != 1:
             raise TreeError(
@@ -317,9 +360,9 @@ class _Builder:
             value = cast(text)
         except ValueError:
             value = None
-        if value is None or value <= 0:
+        if value is None or not math.isfinite(value) or value <= 0:  # float() takes 'nan' and 'inf'
             raise TreeError(
-                f"{key} must be a positive {cast.__name__}, got {text!r}",
+                f"{key} must be a positive {'finite ' if cast is float else ''}{cast.__name__}, got {text!r}",
                 source=str(path),
                 line=_line(spec[key][1]),
                 fix=f"write e.g. {key}: 3",
@@ -435,7 +478,8 @@ class _Builder:
 
     def _include(self, spec, values, path, knode):
         file = _path_value(spec["file"][1], values, path)
-        if file.resolve() in self.including:
+        real = self.roots.check(file, str(path), _line(spec["file"][1]))
+        if real in self.including:
             raise TreeError(
                 f"include cycle through {file}", source=str(path), line=_line(knode), fix="remove the circular include"
             )
@@ -443,7 +487,7 @@ class _Builder:
         explicit = _mapping(spec["params"][1], path, "include params") if "params" in spec else {}
         for key, (_, v) in explicit.items():
             given[key] = _scalar(v, values, path)
-        doc = _compose(file)
+        doc = _compose(file, self.budget)
         top = _mapping(doc, file, "the included tree file")
         if "root" not in top:
             raise TreeError("included file has no 'root'", source=str(file), line=1, fix="add 'root:'")
@@ -457,7 +501,7 @@ class _Builder:
                     fix=f"it takes {', '.join(sorted(declared)) or 'no parameters'}",
                 )
         inner = _resolve_params(top, {k: v for k, v in given.items() if k in declared}, file)
-        self.including.append(file.resolve())
+        self.including.append(real)
         try:
             return self.build(top["root"][1], inner, file)
         finally:

@@ -18,6 +18,8 @@ from rich.table import Table
 from rich.text import Text
 from rich.tree import Tree
 
+from vexm_bt.eventlog import FOOTER
+
 _STYLE = {
     Status.SUCCESS: ("✓", "green"),
     Status.FAILURE: ("✗", "red"),
@@ -36,9 +38,38 @@ class Snapshot:
     step: str | None
     check: dict[str, Any] | None
     t_row: list[float] | None
-    search: str | None
+    search: dict[str, Any] | None  # the search in flight: target, policy, step, budget, action, p
     events: list[dict[str, Any]]
-    stats: dict[str, int]
+    stats: dict[str, int]  # the footer's counts (vexm_bt.eventlog.count_event)
+
+
+def footer(stats: dict[str, int]) -> str:
+    """The events panel's footer: the counts of :func:`vexm_bt.eventlog.count_event`, in FOOTER order."""
+    return " ".join(f"{k}={stats.get(k, 0)}" for k in FOOTER)
+
+
+def literal_probability(literal: str, p: float) -> float:
+    """The probability that a check's literal holds, from its atom's (what the log records)."""
+    return 1.0 - p if literal.startswith("(not ") else p
+
+
+def check_label(event: dict[str, Any]) -> str:
+    """'pre grasp(...)', 'post grasp(...)', or 'goal of plan 2' (a goal check has no step)."""
+    if event["phase"] == "goal":
+        return f"goal of plan {event.get('plan', '?')}"
+    return f"{event['phase']} {event['step']}"
+
+
+def search_text(search: dict[str, Any]) -> str:
+    """'scan search for cup: step 3/30, turn, p=0.41': the kind of search, its target and its progress."""
+    text = f"{search.get('policy') or 'visual'} search for {search.get('target')}"
+    budget = search.get("budget") or "?"  # an old log's search_start may not say
+    if search.get("step") is None:
+        return text + f": started, budget {budget}"
+    text += f": step {search['step']}/{budget}"
+    if search.get("action"):
+        text += f", {search['action']}"
+    return text + f", p={search.get('p') or 0.0:.2f}"
 
 
 def snapshot_tree(node: py_trees.behaviour.Behaviour, depth: int = 0, max_depth: int = 3) -> dict[str, Any]:
@@ -61,7 +92,7 @@ def take_snapshot(title: str, tick: int, root, runtime) -> Snapshot:
         current.get("T_row"),
         current.get("search"),
         list(runtime.log.recent),
-        dict(runtime.stats),
+        dict(runtime.log.tally),
     )
 
 
@@ -79,10 +110,10 @@ def _tree(node: dict[str, Any], into: Tree | None = None) -> Tree:
 def format_event(event: dict[str, Any]) -> str:
     """One line per event: the plain-text form used when stdout is not a terminal."""
     kind = event["event"]
-    skip = {"t", "event"}
+    skip = {"t", "event", "tick"}
     if kind == "check":
-        atoms = " ".join(f"{a}={p:.2f}" for a, p in event["atoms"].items())
-        return f"[{event['t']:8.3f}] check {event['phase']} {event['step']}: {'holds' if event['holds'] else 'FAILS'} loss={event['loss']:.2f} {atoms}"
+        atoms = " ".join(f"{a}={literal_probability(a, p):.2f}" for a, p in event["atoms"].items())
+        return f"[{event['t']:8.3f}] check {check_label(event)}: {'holds' if event['holds'] else 'FAILS'} loss={event['loss']:.2f} {atoms}"
     fields = " ".join(f"{k}={v}" for k, v in event.items() if k not in skip)
     return f"[{event['t']:8.3f}] {kind} {fields}"
 
@@ -94,16 +125,17 @@ def render(snap: Snapshot):
     if snap.check:
         c = snap.check
         verdict = Text("holds", style="green") if c["holds"] else Text("fails", style="red")
-        info.add_row("check", f"{c['phase']} {c['step']}", "loss", f"{c['loss']:.2f}")
+        info.add_row("check", check_label(c), "loss", f"{c['loss']:.2f}")
         atoms = Text()
-        for atom, p in c["atoms"].items():
-            atoms.append(f"{atom} {p:.2f}  ", style="green" if (p >= 0.5) != atom.startswith("(not") else "red")
+        for literal, p in c["atoms"].items():
+            p = literal_probability(literal, p)  # "(not (holding robot x)) 1.00": the negation holds
+            atoms.append(f"{literal} {p:.2f}  ", style="green" if p >= 0.5 else "red")
         info.add_row("", verdict, "atoms", atoms)
     if snap.t_row is not None:
         info.add_row("T row", " ".join(f"{x:.2f}" for x in snap.t_row), "", "(last column: failure)")
     if snap.search:
-        info.add_row("search", snap.search, "", "")
-    stats = " ".join(f"{k}={v}" for k, v in sorted(snap.stats.items()))
+        info.add_row("search", search_text(snap.search), "", "")
+    stats = footer(snap.stats)
     events = Text("\n".join(format_event(e) for e in snap.events[-8:]))
     return Group(
         Panel(_tree(snap.tree), title=snap.title), Panel(info, title="monitor"), Panel(events, title="events", subtitle=stats)

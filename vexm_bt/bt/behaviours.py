@@ -179,19 +179,19 @@ class Search(RuntimeBehaviour):
             plan=self.owner.plan_id,
             target=self.target,
             budget=rt.budgets.search_steps,
-            policy=getattr(self.handle, "policy", type(self.handle).__name__),
+            policy=self.handle.policy,
         )
 
     def update(self) -> Status:
         handle = self.handle
         status = handle.poll()
         self.feedback_message = handle.feedback
-        self.runtime.current["search"] = handle.feedback
-        self.runtime.log.event(
-            "search_step", target=self.target, step=handle.steps, action=handle.last_action, p=round(handle.target_probability, 4)
-        )
+        step = {"target": self.target, "step": handle.steps, "action": handle.last_action, "p": round(handle.target_probability, 4)}
+        self.runtime.current["search"] = {"policy": handle.policy, "budget": handle.budget, **step}
+        self.runtime.log.event("search_step", **step)
         if status is GoalStatus.RUNNING:
             return Status.RUNNING
+        self.runtime.current.pop("search", None)  # the view shows a search only while it runs
         found = status is GoalStatus.SUCCEEDED
         if found:
             self.runtime.perceived[self.target] = dict(handle.perceived)
@@ -201,6 +201,7 @@ class Search(RuntimeBehaviour):
     def terminate(self, new_status: Status) -> None:
         if new_status is Status.INVALID and self.handle is not None and not self.handle.status.done:
             self.handle.cancel()
+            self.runtime.current.pop("search", None)
         if new_status is Status.INVALID:
             self.handle = None
 

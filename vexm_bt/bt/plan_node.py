@@ -100,6 +100,9 @@ class PlanNode(py_trees.composites.Sequence):
         for step in self.plan.steps:
             if not all(holds(state, p) for p in step.pre + step.internal_pre):
                 return False
+            here = self.runtime.session.in_state(step, state)
+            if here is not step and here != step:
+                return False  # an ADL step would need or change other atoms from here than its checks say
             state = apply_effects(state, step.effects)
         return all(holds(state, g) for g in self.goal)
 

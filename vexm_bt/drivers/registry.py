@@ -36,6 +36,7 @@ import yaml
 from yaml.constructor import SafeConstructor
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
+from vexm_bt import textfiles, yamlfiles
 from vexm_bt.drivers.base import Device
 from vexm_bt.errors import VexmError
 
@@ -205,14 +206,9 @@ def resolve(target: str, *, source: str | None = None, line: int | None = None) 
 
 def _compose(path: Path) -> Node | None:
     src = str(path)
+    text = textfiles.read_text(path, "robot file", missing_fix="check the path; examples live in robots/")
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise VexmError("robot file not found", source=src, fix="check the path; examples live in robots/") from None
-    except OSError as exc:
-        raise VexmError(f"cannot read robot file: {exc.strerror}", source=src, fix="check the path and its permissions") from None
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        root = yamlfiles.compose(text, src)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         problem = " ".join(str(exc.problem or exc.context or "invalid YAML").split())

@@ -11,6 +11,7 @@ from unified_planning.io import PDDLReader
 
 from vexm_bt.atoms import Atom, Literal
 from vexm_bt.errors import PlanningError, VexmError
+from vexm_bt.planning import adl, pddl_files
 
 get_environment().credits_stream = None  # the engines' banners would pollute --json output
 
@@ -23,7 +24,7 @@ def read_problem(domain: str | Path, problem: str | Path) -> upm.Problem:
     for path in (domain, problem):
         if not path.is_file():
             raise VexmError("file not found", source=str(path), fix="give the path of an existing PDDL file")
-    domain_text, problem_text = domain.read_text(), problem.read_text()
+    domain_text, problem_text = pddl_files.read_pair(domain, problem)  # bounded, strict UTF-8, same domain
     try:
         parsed = PDDLReader().parse_problem_string(domain_text, problem_text)
     except Exception as exc:  # the reader raises SyntaxError, pyparsing errors and UP errors alike
@@ -34,6 +35,7 @@ def read_problem(domain: str | Path, problem: str | Path) -> upm.Problem:
             raise _syntax_error(domain_exc, domain) from None
         raise _syntax_error(exc, problem) from None
     check_supported(parsed, domain)
+    check_goal(parsed, problem)
     return parsed
 
 
@@ -54,13 +56,8 @@ def _syntax_error(exc: Exception, source: Path) -> VexmError:
 
 
 def check_supported(problem: upm.Problem, source: Path) -> None:
-    """Refuse what the plan parser cannot turn into conjunctions of ground atoms."""
+    """Refuse what the plan parser cannot turn into ground literals; ADL is read in a state (adl.py)."""
     unsupported = {
-        "CONDITIONAL_EFFECTS": "conditional effects",
-        "DISJUNCTIVE_CONDITIONS": "disjunctive conditions",
-        "EXISTENTIAL_CONDITIONS": "existential conditions",
-        "UNIVERSAL_CONDITIONS": "universal conditions",
-        "FORALL_EFFECTS": "forall effects",
         "CONTINUOUS_TIME": "durative actions",
         "DISCRETE_TIME": "durative actions",
         "NUMERIC_FLUENTS": "numeric fluents",
@@ -75,8 +72,16 @@ def check_supported(problem: upm.Problem, source: Path) -> None:
             raise PlanningError(
                 f"unsupported PDDL feature: {words}",
                 source=str(source),
-                fix="use STRIPS with typing, negative preconditions, equality or action costs",
+                fix="use STRIPS or ADL (conditional effects, quantifiers, disjunctions) with typing, equality or action costs",
             )
+
+
+def check_goal(problem: upm.Problem, source: Path) -> None:
+    """A goal is checked by looking: it must ground to one conjunction of literals."""
+    try:
+        goal_literals(problem)
+    except PlanningError as exc:
+        raise PlanningError(exc.message, source=str(source), fix=exc.fix) from None
 
 
 def node_to_literals(node, binding: dict[str, str]) -> list[Literal]:
@@ -134,7 +139,13 @@ def initial_atoms(problem: upm.Problem) -> frozenset[Atom]:
 
 
 def goal_literals(problem: upm.Problem) -> list[Literal]:
+    """The goal's ground literals; a universally quantified goal is grounded over the objects."""
     out: list[Literal] = []
+    grounder = None
     for goal in problem.goals:
-        out.extend(node_to_literals(goal, {}))
+        try:
+            out.extend(node_to_literals(goal, {}))
+        except PlanningError:
+            grounder = grounder or adl.Grounder(problem)
+            out.extend(grounder.conjunction(goal))
     return out

@@ -1,8 +1,11 @@
-"""Solve a unified-planning problem with a named planner and a timeout."""
+"""Solve a unified-planning problem with a named planner and a timeout.
+
+This runs in the planner's child process (worker.py), which the parent kills at the deadline: a
+planner that overruns its timeout (pyperplan ignores it) is stopped there, not here.
+"""
 
 from __future__ import annotations
 
-import concurrent.futures
 import contextlib
 import os
 import tempfile
@@ -14,6 +17,7 @@ from unified_planning.engines import PlanGenerationResultStatus as Status
 from unified_planning.shortcuts import OneshotPlanner
 
 from vexm_bt.errors import PlanningError
+from vexm_bt.planning.limits import planning_limit
 
 PLANNERS = ("fast-downward", "pyperplan")  # the preference order: Fast Downward first
 DEFAULT_TIMEOUT_S = 30.0
@@ -53,10 +57,7 @@ def solve(
     if planner not in PLANNERS:
         raise PlanningError(f"unknown planner {planner!r}", fix=f"choose one of {', '.join(PLANNERS)}")
     start = time.perf_counter()
-    if planner == "pyperplan":
-        result = _solve_in_thread(problem, planner, timeout)  # pyperplan ignores timeouts itself
-    else:
-        result = _solve(problem, planner, timeout)
+    result = _solve(problem, planner, timeout)
     elapsed = time.perf_counter() - start
     if result.status in _SOLVED:
         plan = [(ai.action.name, tuple(str(p) for p in ai.actual_parameters)) for ai in result.plan.actions]
@@ -67,10 +68,7 @@ def solve(
             fix="check the goal's objects and the initial state",
         )
     if result.status is Status.TIMEOUT:
-        raise PlanningError(
-            f"{planner} found no plan within {timeout:g} s for {_goal_text(problem)}",
-            fix="raise --plan-timeout or simplify the goal",
-        )
+        raise planning_limit(planner, timeout, _goal_text(problem))
     raise PlanningError(
         f"{planner} gave up ({result.status.name.lower()}) on {_goal_text(problem)}", fix="try the other planner with --planner"
     )
@@ -100,20 +98,6 @@ def _private_cwd():
             yield
         finally:
             os.chdir(before)
-
-
-def _solve_in_thread(problem: upm.Problem, planner: str, timeout: float):
-    pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
-    future = pool.submit(_solve, problem, planner, timeout)
-    try:
-        return future.result(timeout=timeout)
-    except concurrent.futures.TimeoutError:
-        raise PlanningError(
-            f"{planner} found no plan within {timeout:g} s for {_goal_text(problem)}",
-            fix="raise --plan-timeout or use fast-downward",
-        ) from None
-    finally:
-        pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _goal_text(problem: upm.Problem) -> str:

@@ -11,14 +11,13 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import unified_planning.model as upm
-from unified_planning.shortcuts import Not
 
 from vexm_bt.atoms import Atom, Literal
-from vexm_bt.errors import VexmError
+from vexm_bt.errors import PlanningError, VexmError
 from vexm_bt.language import Language, load_language
 from vexm_bt.monitor import initial_transition
-from vexm_bt.planning import pddl
-from vexm_bt.planning.planner import DEFAULT_TIMEOUT_S, solve_with_fallback
+from vexm_bt.planning import adl, limits, pddl, remote
+from vexm_bt.planning.planner import DEFAULT_TIMEOUT_S
 from vexm_bt.planning.steps import ActionKind, ParsedPlan, Step
 
 
@@ -43,17 +42,24 @@ class PlanningSession:
         self, domain: str | Path, problem: str | Path, planner: str = "fast-downward", timeout: float = DEFAULT_TIMEOUT_S
     ):
         self.domain_path, self.problem_path = Path(domain), Path(problem)
-        self.problem: upm.Problem = pddl.read_problem(domain, problem)
         self.planner, self.timeout = planner, timeout
-        self.actions = {a.name: a for a in self.problem.actions}
-        self.fluents = {f.name: f for f in self.problem.fluents if f.type.is_bool_type()}
-        self.language: Language = load_language(
-            self.domain_path, set(self.fluents), {a.name: [f"?{p.name}" for p in a.parameters] for a in self.actions.values()}
-        )
-        self.objects = {o.name: o for o in self.problem.all_objects}
-        self.initial_state = pddl.initial_atoms(self.problem)
-        self.goal = pddl.goal_literals(self.problem)
+        remote.start()  # the planner's child process imports meanwhile
+        # reading a huge problem (parsing, the goal's grounding) is stopped at the planning time limit too
+        with limits.within(timeout, lambda: limits.reading_limit(problem, timeout)):
+            self.problem: upm.Problem = pddl.read_problem(domain, problem)
+            self.actions = {a.name: a for a in self.problem.actions}
+            self.fluents = {f.name: f for f in self.problem.fluents if f.type.is_bool_type()}
+            self.language: Language = load_language(
+                self.domain_path, set(self.fluents), {a.name: [f"?{p.name}" for p in a.parameters] for a in self.actions.values()}
+            )
+            self.objects = {o.name: o for o in self.problem.all_objects}
+            self.initial_state = pddl.initial_atoms(self.problem)
+            self.goal = pddl.goal_literals(self.problem)
+            # ADL actions need and change different atoms in different states: their steps are read in one
+            self.adl_actions = frozenset(a.name for a in self.actions.values() if adl.is_adl_action(a))
+            self._grounder = adl.Grounder(self.problem)
         self._step_cache: dict[tuple[str, tuple[str, ...]], Step] = {}
+        self._state_steps: dict[tuple[str, tuple[str, ...], frozenset[Atom]], Step | None] = {}
         # A deterministic planner gives the same plan for the same goal and state: repairs
         # that return to a state seen before (a retried grasp) need no new planner call.
         self._plan_cache: dict[tuple, list[ParsedPlan]] = {}
@@ -109,14 +115,45 @@ class PlanningSession:
 
     # ------------------------------------------------------------ steps
 
-    def step(self, action: str, args: Sequence[str]) -> Step:
-        """The parsed step of a grounded action: H(a), K(a), kind and primal object."""
+    def step(self, action: str, args: Sequence[str], state: frozenset[Atom] | None = None) -> Step:
+        """The parsed step of a grounded action: H(a), K(a), kind and primal object.
+
+        An ADL action's step is read in ``state``, the state it runs in (see adl.py).
+        """
+        if action in self.adl_actions:
+            if state is None:
+                raise VexmError(
+                    f"action {action!r} needs and changes different atoms in different states (ADL)",
+                    fix="reach it through a goal (a plan node), which knows the state it runs in",
+                )
+            step = self.in_state_of(action, tuple(args), state)
+            if step is None:
+                raise PlanningError(
+                    f"{action}({', '.join(args)}) does not apply in the state the plan reaches",
+                    fix="report it: the planner and the plan parser read the domain differently",
+                )
+            return step
         key = (action, tuple(args))
         if key not in self._step_cache:
             self._step_cache[key] = self._parse_step(action, tuple(args))
         return self._step_cache[key]
 
-    def _parse_step(self, action: str, args: tuple[str, ...]) -> Step:
+    def in_state_of(self, action: str, args: tuple[str, ...], state: frozenset[Atom]) -> Step | None:
+        """The step of ``action(args)`` read in ``state``; None when its precondition does not hold there."""
+        if action not in self.adl_actions:
+            return self.step(action, args)
+        key = (action, args, state)
+        if key not in self._state_steps:
+            self._state_steps[key] = self._parse_step(action, args, state)
+        return self._state_steps[key]
+
+    def in_state(self, step: Step, state: frozenset[Atom]) -> Step | None:
+        """``step`` as it would be in ``state``: itself for STRIPS; None if it cannot run there."""
+        if step.action not in self.adl_actions:
+            return step
+        return self.in_state_of(step.action, step.args, state)
+
+    def _parse_step(self, action: str, args: tuple[str, ...], state: frozenset[Atom] | None = None) -> Step | None:
         if action not in self.actions:
             raise VexmError(f"unknown action {action!r}", fix=f"use one of {', '.join(sorted(self.actions))}")
         up_action = self.actions[action]
@@ -127,7 +164,12 @@ class PlanningSession:
         for arg in args:
             if arg not in self.objects:
                 raise VexmError(f"unknown object {arg!r} in {action}{args}", fix=f"use one of {', '.join(sorted(self.objects))}")
-        pre, effects = pddl.ground_action(up_action, args)
+        if state is not None:
+            pre, effects = self._grounder.ground(up_action, args, state)
+            if pre is None:
+                return None
+        else:
+            pre, effects = pddl.ground_action(up_action, args)
         # an atom both deleted and added stays true: K(a) says it holds
         added = {e.atom for e in effects if e.positive}
         effects = [e for e in effects if e.positive or e.atom not in added]
@@ -174,9 +216,11 @@ class PlanningSession:
         key = (goal, state, planner or self.planner)
         if self.cache_plans and key in self._plan_cache:
             return self._plan_cache[key]
-        problem = self._problem_for(goal, state)
-        actions, elapsed, used = solve_with_fallback(problem, planner or self.planner, self.timeout)
-        steps = [self.step(name, args) for name, args in actions]
+        # the goal's problem is built, grounded and searched in the planner's child process, killed at the time limit;
+        # with ADL actions it compiles ADL away there first for a STRIPS-only planner
+        actions, elapsed, used = remote.plan(self.domain_path, self.problem_path, goal, state, planner or self.planner,
+                                             self.timeout, adl=bool(self.adl_actions))
+        steps = self._steps_from(actions, state) if self.adl_actions else [self.step(name, args) for name, args in actions]
         parts = self._split(steps) if self.language.declared else [steps]
         plans: list[ParsedPlan] = []
         for i, part in enumerate(parts):
@@ -186,6 +230,14 @@ class PlanningSession:
         if self.cache_plans:
             self._plan_cache[key] = plans
         return plans
+
+    def _steps_from(self, actions, state: frozenset[Atom]) -> list[Step]:
+        """Each step read in the state the plan reaches before it."""
+        steps = []
+        for name, args in actions:
+            steps.append(self.step(name, args, state))
+            state = apply_effects(state, steps[-1].effects)
+        return steps
 
     def plan_one(self, goal: Sequence[Literal], state: frozenset[Atom], planner: str | None = None) -> ParsedPlan:
         """Plan ``goal`` as one sequence (a repair: a fallen object must be picked up before it is placed)."""
@@ -218,22 +270,6 @@ class PlanningSession:
         elif len(parts) > 1 and not any(s.kind is ActionKind.SUPPLY for s in parts[-1]):
             parts[-2].extend(parts.pop())  # trailing egocentric actions join the last supply action
         return parts
-
-    def _problem_for(self, goal: Sequence[Literal], state: frozenset[Atom]) -> upm.Problem:
-        problem = self.problem.clone()
-        problem.clear_goals()
-        for fluent_exp, value in self.problem.explicit_initial_values.items():
-            if fluent_exp.fluent().type.is_bool_type() and value.is_true():
-                problem.set_initial_value(fluent_exp, False)
-        for atom in state:
-            problem.set_initial_value(self._fluent_exp(atom), True)
-        for literal in goal:
-            exp = self._fluent_exp(literal.atom)
-            problem.add_goal(exp if literal.positive else Not(exp))
-        return problem
-
-    def _fluent_exp(self, atom: Atom):
-        return self.fluents[atom.predicate](*(self.objects[a] for a in atom.args))
 
 
 def _most_mentioned(args: tuple[str, ...], effects: list[Literal]) -> str | None:

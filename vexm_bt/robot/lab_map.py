@@ -30,6 +30,7 @@ from pathlib import Path
 import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
+from vexm_bt import textfiles, yamlfiles
 from vexm_bt.errors import VexmError
 from vexm_bt.robot.plane import Rect, wrap
 
@@ -163,14 +164,9 @@ def load_map(path: str | Path) -> LabMap:
     """Read and check a map file; a VexmError naming the file and line on anything wrong."""
     path = Path(path)
     src = str(path)
+    text = textfiles.read_text(path, "map file", missing_fix="check the robot file's 'map:' path (relative to the robot file)")
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise VexmError("map file not found", source=src, fix="check the robot file's 'map:' path (relative to the robot file)") from None
-    except OSError as exc:
-        raise VexmError(f"cannot read the map file: {exc.strerror}", source=src, fix="check the path and its permissions") from None
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        root = yamlfiles.compose(text, src)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         raise VexmError(f"bad YAML: {' '.join(str(exc.problem or exc.context or 'invalid').split())}", source=src,

@@ -4,6 +4,10 @@ Safety: however the run ends (success, failure, Ctrl-C, SIGTERM, SIGHUP, an exce
 device) every device is stopped (the base at zero velocity, the arm and the head halted)
 before this returns or raises, and the run folder's log and summary are written. A lost
 device stops the run at the next tick with one line naming it.
+
+Faults: where the backend tells of the faults it injects (``vexm sim serve``), they are logged
+and scored as the sim world's (``faults_scored: true``); elsewhere (a real robot) nothing is
+known of them, and the summary's fault counts are null (``faults_scored: false``).
 """
 
 from __future__ import annotations
@@ -16,6 +20,9 @@ from typing import Any
 
 from vexm_bt.atoms import Literal
 from vexm_bt.errors import VexmError
+
+# a summary's fault fields, null where the robot's faults are unknown
+FAULT_FIELDS = ("faults_injected", "faults_detected", "faults_recovered", "faults_without_effect", "false_alarms", "faults")
 
 
 class Terminated(KeyboardInterrupt):
@@ -64,6 +71,7 @@ def run_on_robot(args, *, view: str = "none", start_fields: dict[str, Any] | Non
     """Run ``args.tree`` on ``args.robot``; the summary, also written to the run folder."""
     from vexm_bt.bt.plan_node import reset_plan_ids
     from vexm_bt.executive import Executive
+    from vexm_bt.robot.faults import FaultFeed
     from vexm_bt.robot.rig import RobotRig
     from vexm_bt.robot.world import RobotWorld
     from vexm_bt.runlog import RunLog
@@ -86,13 +94,15 @@ def run_on_robot(args, *, view: str = "none", start_fields: dict[str, Any] | Non
         rig.connect(skip=("camera",) if checks == "oracle" else ())
         log.event("connected", devices=sorted(rig.backends))
         world = RobotWorld(rig, checks=checks, search=args.search or "scan", models_dir=args.models,
-                           buffer=3 if args.buffer is None else args.buffer)
+                           buffer=3 if args.buffer is None else args.buffer, fault_feed=FaultFeed.attach(rig.truth))
         # oracle: the initial state is what the backend says holds; vision: the problem file's (the stream sees one view)
         initial = (lambda session: world.initial_atoms(_known(session))) if checks == "oracle" else None
         loaded = load_for_run(args, initial_state=initial)
         world.record_to(folder)
         runtime = Runtime(loaded.session, world, log, Budgets(search_steps=args.search_steps, retries=args.retries))
-        log.event("run_start", tree=str(loaded.source), params=loaded.params, world=world.name, faults="", seed=args.seed,
+        feed = world.fault_feed
+        log.event("run_start", tree=str(loaded.source), params=loaded.params, world=world.name,
+                  faults=feed.spec if feed is not None else "", faults_scored=feed is not None, seed=args.seed,
                   robot=str(args.robot), checks=checks, devices=rig.backends_json(),
                   initial=sorted(map(str, loaded.session.initial_state)), **(start_fields or {}))
         log_plans(log, loaded.root)
@@ -115,16 +125,18 @@ def run_on_robot(args, *, view: str = "none", start_fields: dict[str, Any] | Non
         summary.update(robot=str(args.robot), checks_from=checks, devices=rig.backends_json(), **stopped)
         if result.reason:
             summary["reason"] = result.reason
+        if not world.faults_scored:
+            summary.update(dict.fromkeys(FAULT_FIELDS))
+        summary["faults_scored"] = world.faults_scored
     else:
         interrupted = isinstance(error, KeyboardInterrupt)
         reason = (f"stopped by {error}" if isinstance(error, Terminated) else "interrupted") if interrupted else _one_line(error)
         log.event("task_end", status="interrupted" if interrupted else "error", ticks=0, wall_s=0.0, reason=reason)
         summary = {"success": False, "status": "interrupted" if interrupted else "error", "reason": reason,
                    "actions_executed": 0, "checks": 0, "failures_detected": 0, "searches": 0, "replans": 0, "ticks": 0,
-                   "wall_s": 0.0, "faults_injected": 0, "faults_detected": 0, "faults_recovered": 0, "faults_without_effect": 0,
-                   "false_alarms": 0, "faults": [], "tree": str(args.tree or args.problem), "params": {}, "world": "robot",
-                   "seed": args.seed, "log": str(folder), "robot": str(args.robot), "checks_from": checks,
-                   "devices": rig.backends_json() if rig is not None else {}, **stopped}
+                   "wall_s": 0.0, **dict.fromkeys(FAULT_FIELDS), "faults_scored": False, "tree": str(args.tree or args.problem),
+                   "params": {}, "world": "robot", "seed": args.seed, "log": str(folder), "robot": str(args.robot),
+                   "checks_from": checks, "devices": rig.backends_json() if rig is not None else {}, **stopped}
     log.write_summary(summary)
     log.close()
     if error is not None and not isinstance(error, KeyboardInterrupt):

@@ -4,10 +4,14 @@ Each message's ``data`` is JSON::
 
     {"stamp": 12.3,                                  # the backend's clock, seconds
      "atoms": ["(on cup table)", "(closeto robot door)", ...],   # the sensed atoms that hold
-     "poses": {"cup": [x, y, z], "person": [x, y, z], "hand": [x, y, z], ...}}  # world-frame centres
+     "poses": {"cup": [x, y, z], "person": [x, y, z], "hand": [x, y, z], ...},  # world-frame centres
+     "robot": [x, y, yaw],                            # optional: the base's true pose
+     "faults": {"topic", "spec", "published", "pending"}}  # optional: the backend injects faults
 
 at about 10 Hz. :class:`TruthTopic` keeps the latest one; ``oracle`` checks answer from it and
-the skills take item and person poses from it. The real robot has no such topic.
+the skills take item and person poses from it. ``faults`` says where the backend publishes the
+faults it injects and whether one may still come (:mod:`vexm_bt.robot.faults`). The real robot
+has no such topic.
 """
 
 from __future__ import annotations
@@ -41,11 +45,23 @@ class TruthConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class FaultStatus:
+    """A backend's fault injection as its truth message states it."""
+
+    topic: str  # where each injected fault is published
+    spec: str  # what it injects (``kind:p,...``)
+    published: int  # records published so far
+    pending: bool  # a fault may still come of what just happened
+
+
+@dataclasses.dataclass(frozen=True)
 class TruthSnapshot:
     stamp: float  # the backend's clock
     received: float  # time.monotonic() here when it arrived
     atoms: frozenset[Atom]
     poses: dict[str, np.ndarray]
+    robot: tuple[float, float, float] | None = None  # the base's true pose, where the backend gives it
+    faults: FaultStatus | None = None  # None: the backend injects no faults it tells of
 
     def pose(self, name: str) -> np.ndarray | None:
         if name == "hand":
@@ -75,7 +91,26 @@ def parse_truth(data: str, received: float | None = None) -> TruthSnapshot:
             out[str(name)] = np.array(value[:3], dtype=float)
     stamp = doc.get("stamp", 0.0)
     return TruthSnapshot(float(stamp) if isinstance(stamp, int | float) else 0.0,
-                         time.monotonic() if received is None else received, parsed, out)
+                         time.monotonic() if received is None else received, parsed, out,
+                         _robot_pose(doc.get("robot")), _fault_status(doc.get("faults")))
+
+
+def _robot_pose(value: Any) -> tuple[float, float, float] | None:
+    if isinstance(value, list) and len(value) == 3 and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
+        return float(value[0]), float(value[1]), float(value[2])
+    return None
+
+
+def _fault_status(value: Any) -> FaultStatus | None:
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        raise ValueError("'faults' must be an object")
+    topic, spec, published, pending = (value.get(k) for k in ("topic", "spec", "published", "pending"))
+    if not isinstance(topic, str) or not topic or not isinstance(published, int) or isinstance(published, bool) \
+            or published < 0 or not isinstance(pending, bool):
+        raise ValueError("'faults' needs a topic, a count 'published' and a boolean 'pending'")
+    return FaultStatus(topic, spec if isinstance(spec, str) else "", published, pending)
 
 
 class TruthFeed:
@@ -99,19 +134,24 @@ class TruthFeed:
     def stop(self) -> None:
         """Nothing moves: a topic reader has nothing to stop."""
 
+    def subscribe(self, topic: str, callback) -> bool:
+        """Also deliver each message of another String topic of the backend (its ``data``) to ``callback``;
+        False where this feed cannot (a test's own)."""
+        return False
+
 
 class StaticTruth(TruthFeed):
-    """Truth set by hand (tests): ``set(atoms, poses)`` makes a new snapshot."""
+    """Truth set by hand (tests): ``set(atoms, poses)`` makes a new snapshot (``extra``: its other fields)."""
 
     def __init__(self, atoms=(), poses: dict | None = None):
         self._snap: TruthSnapshot | None = None
         self.set(atoms, poses or {})
 
-    def set(self, atoms, poses: dict | None = None) -> None:
+    def set(self, atoms, poses: dict | None = None, **extra) -> None:
         stamp = (self._snap.stamp + 0.1) if self._snap else 0.0
         atoms = frozenset(parse_atom(a) if isinstance(a, str) else a for a in atoms)
         poses = {k: np.asarray(v, dtype=float) for k, v in (poses if poses is not None else self._snap.poses).items()}
-        self._snap = TruthSnapshot(stamp, time.monotonic(), atoms, poses)
+        self._snap = TruthSnapshot(stamp, time.monotonic(), atoms, poses, **extra)
 
     def latest(self) -> TruthSnapshot | None:
         return self._snap
@@ -182,6 +222,15 @@ class TruthTopic(TruthFeed):
 
     def latest(self) -> TruthSnapshot | None:
         return self._snap
+
+    def subscribe(self, topic: str, callback) -> bool:
+        import roslibpy
+
+        if self._ros is None:
+            return False
+        extra = roslibpy.Topic(self._ros, topic, "std_msgs/String")  # closed with the connection
+        extra.subscribe(lambda message: callback(message.get("data", "")))
+        return True
 
     def _on_message(self, message: dict) -> None:
         try:

@@ -10,6 +10,8 @@ sequencing), ``actions`` (the lab actions as driver goals), ``search`` (the scri
 ``dataset`` and ``view``. The world the executive talks to is
 :class:`vexm_bt.worlds.sim.SimWorld`; ``serve`` runs the lab in real time behind the real
 robot's protocols (``vexm sim serve``) and ``lab_map_export`` writes its map for such a robot.
+Only ``bullet`` imports pybullet (with its banner silenced), and only what builds, steps or renders
+the world imports ``bullet``: geometry, shapes, props and layout need no sim extra.
 """
 
 import contextlib as _contextlib
@@ -48,7 +50,3 @@ def quiet_fds():
         _os.dup2(saved[1], 2)
         for fd in (*saved, devnull):
             _os.close(fd)
-
-
-with quiet_fds():
-    import pybullet as _pybullet  # noqa: F401

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vexm_bt.atoms import Atom
 from vexm_bt.sim import props
 from vexm_bt.sim import robot as rb
 from vexm_bt.sim.drivers import SimArm
@@ -154,9 +155,16 @@ class SceneView:
     depth: np.ndarray  # (H, W) metres, 0 = no reading
     camera: CameraModel
 
+    @property
+    def scene_seed(self) -> int:
+        return int(self.scene.layout.seed)
+
     def camera_in_base(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Eye, forward and up of the camera in the robot's base frame (what the PTU's angles give a real robot)."""
         return camera_in_base(self.scene.robot)
+
+    def camera_in_world(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.scene.robot.camera_pose()
 
     def annotated(self) -> list[tuple[str, str, str | None, np.ndarray, tuple[int, int, int, int]]]:
         """(name, category, hand state, mask, box x0 y0 x1 y1 with exclusive ends) of each annotated thing in view."""
@@ -169,6 +177,50 @@ class SceneView:
             ys, xs = np.nonzero(mask)
             out.append((obj, cat[0], cat[1], mask, (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1)))
         return out
+
+    def atoms_json(self) -> list[dict]:
+        return _atoms_json(self.truth, self.truth.visible())
+
+    def labelled_atoms(self) -> list[tuple[Atom, bool]]:
+        """The atoms one can hope to read off this view (found, or all objects in view), with their truth."""
+        visible = self.truth.visible()
+        return [(atom, self.truth.holds(atom)) for atom in self.truth.candidates()
+                if atom.predicate == "found" or all(a in visible for a in atom.args if a != "robot")]
+
+    def freeze(self) -> FrozenView:
+        """Everything this view shows, computed now: the scene moves on, the record stays."""
+        return FrozenView(self.rgb.copy(), self.depth.copy(), self.camera, self.scene_seed, self.camera_in_base(),
+                          self.camera_in_world(), self.annotated(), self.atoms_json(), self.labelled_atoms())
+
+
+@dataclasses.dataclass
+class FrozenView:
+    """A :class:`SceneView` taken out of its scene (what a task run records at its checks): the same readings."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    camera: CameraModel
+    scene_seed: int
+    base_pose: tuple[np.ndarray, np.ndarray, np.ndarray]
+    world_pose: tuple[np.ndarray, np.ndarray, np.ndarray]
+    _annotated: list
+    _atoms_json: list[dict]
+    _labelled: list[tuple[Atom, bool]]
+
+    def camera_in_base(self):
+        return self.base_pose
+
+    def camera_in_world(self):
+        return self.world_pose
+
+    def annotated(self):
+        return self._annotated
+
+    def atoms_json(self):
+        return self._atoms_json
+
+    def labelled_atoms(self):
+        return self._labelled
 
 
 def camera_in_base(body) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -202,46 +254,76 @@ def sample_views(scene_seeds: Iterable[int], rng: np.random.Generator, camera: C
             scene.close()
 
 
-def write_dataset(n: int, seed: int, out: Path, width: int = 320, height: int = 240, progress: bool = True) -> Path:
-    """Write ``n`` labelled images of random scenes under ``out``; returns the annotation file's path.
+class DatasetWriter:
+    """Writes views as ``rgb/NNNNNN.png``, ``depth/NNNNNN.png`` (uint16 millimetres, 0 = no reading) and, on
+    :meth:`close` and every ``FLUSH_EVERY`` images, ``annotations.json`` (COCO: images, annotations with box, RLE mask and category, the
+    categories; plus per-image relations). ``vexm_bt/sim/FORMAT.md`` documents it all."""
 
-    Layout: ``rgb/NNNNNN.png``, ``depth/NNNNNN.png`` (uint16 millimetres, 0 = no reading) and
-    ``annotations.json`` (COCO: images, annotations with box, RLE mask and category, the
-    categories; plus per-image relations). ``vexm_bt/sim/FORMAT.md`` documents it all.
-    """
-    import cv2
+    FLUSH_EVERY = 50  # images: a run stopped part-way leaves a readable dataset of what it wrote
+
+    def __init__(self, out: Path, seed: int, source: str = "random viewpoints"):
+        self.out = Path(out)
+        (self.out / "rgb").mkdir(parents=True, exist_ok=True)
+        (self.out / "depth").mkdir(parents=True, exist_ok=True)
+        self.seed, self.source = seed, source
+        self.images: list[dict] = []
+        self.annotations: list[dict] = []
+        self.relations: list[dict] = []
+
+    def add(self, view: SceneView | FrozenView) -> None:
+        import cv2
+
+        i = len(self.images)
+        name = f"{i:06d}.png"
+        height, width = view.rgb.shape[:2]
+        cv2.imwrite(str(self.out / "rgb" / name), view.rgb[:, :, ::-1])
+        cv2.imwrite(str(self.out / "depth" / name), np.round(np.nan_to_num(view.depth, nan=0.0, posinf=0.0) * 1000.0).astype(np.uint16))
+        k = view.camera.intrinsics
+        eye, fwd, up = view.camera_in_world()
+        self.images.append({"id": i, "file_name": f"rgb/{name}", "depth_file": f"depth/{name}", "width": width, "height": height,
+                            "scene_seed": view.scene_seed, "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy},
+                            "camera": {"eye": eye.tolist(), "forward": fwd.tolist(), "up": up.tolist()}, "depth_scale": 0.001})
+        for obj, cat, state, mask, (x0, y0, x1, y1) in view.annotated():
+            self.annotations.append({"id": len(self.annotations) + 1, "image_id": i, "category_id": CATEGORY_ID[cat], "name": obj,
+                                     "bbox": [x0, y0, x1 - x0, y1 - y0], "area": int(mask.sum()), "iscrowd": 0,
+                                     "segmentation": rle(mask), **({"hand_state": state} if state else {})})
+        self.relations.append({"image_id": i, "atoms": view.atoms_json()})
+        if len(self.images) % self.FLUSH_EVERY == 0:
+            self.close()
+
+    def close(self) -> Path:
+        doc = {"info": {"description": "vexm_bt simulated lab", "seed": self.seed, "images": len(self.images),
+                        "source": self.source, "format": "vexm_bt/sim/FORMAT.md"},
+               "images": self.images, "annotations": self.annotations, "categories": CATEGORIES, "relations": self.relations}
+        path = self.out / "annotations.json"
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(doc), encoding="utf-8")
+        tmp.replace(path)  # a reader never sees half a file
+        return path
+
+
+def write_dataset(n: int, seed: int, out: Path, width: int = 320, height: int = 240, progress: bool = True,
+                  views: str = "random") -> Path:
+    """Write ``n`` labelled images under ``out`` (see :class:`DatasetWriter`): of random scenes from random
+    viewpoints, or (``views="tasks"``) the views lab task runs take at their checks
+    (:mod:`vexm_bt.sim.task_views`). Returns the annotation file's path."""
     from rich.progress import track
 
-    out = Path(out)
-    (out / "rgb").mkdir(parents=True, exist_ok=True)
-    (out / "depth").mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
-    camera = CameraModel(width=width, height=height)
-    images, annotations, relations = [], [], []
-    scene_seeds = (int(rng.integers(2**31)) for _ in itertools.count())  # drawn as each scene is built
-    source = sample_views(scene_seeds, rng, camera)
-    views = itertools.islice(source, n)
-    for i, view in track(enumerate(views), total=n, description="rendering lab images", disable=not progress):
-        scene, truth = view.scene, view.truth
-        name = f"{i:06d}.png"
-        cv2.imwrite(str(out / "rgb" / name), view.rgb[:, :, ::-1])
-        cv2.imwrite(str(out / "depth" / name), np.round(np.nan_to_num(view.depth, nan=0.0, posinf=0.0) * 1000.0).astype(np.uint16))
-        k = camera.intrinsics
-        eye, fwd, up = scene.robot.camera_pose()
-        images.append({"id": i, "file_name": f"rgb/{name}", "depth_file": f"depth/{name}", "width": width, "height": height,
-                       "scene_seed": scene.layout.seed, "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy},
-                       "camera": {"eye": eye.tolist(), "forward": fwd.tolist(), "up": up.tolist()}, "depth_scale": 0.001})
-        for obj, cat, state, mask, (x0, y0, x1, y1) in view.annotated():
-            annotations.append({"id": len(annotations) + 1, "image_id": i, "category_id": CATEGORY_ID[cat], "name": obj,
-                                "bbox": [x0, y0, x1 - x0, y1 - y0], "area": int(mask.sum()), "iscrowd": 0,
-                                "segmentation": rle(mask), **({"hand_state": state} if state else {})})
-        relations.append({"image_id": i, "atoms": _atoms_json(truth, truth.visible())})
+    if views == "tasks":
+        from vexm_bt.sim.task_views import task_views
+
+        writer = DatasetWriter(out, seed, source="task checks")
+        source = task_views(seed)
+    else:
+        camera = CameraModel(width=width, height=height)
+        writer = DatasetWriter(out, seed)
+        scene_seeds = (int(rng.integers(2**31)) for _ in itertools.count())  # drawn as each scene is built
+        source = sample_views(scene_seeds, rng, camera)
+    for view in track(itertools.islice(source, n), total=n, description="rendering lab images", disable=not progress):
+        writer.add(view)
     source.close()
-    doc = {"info": {"description": "vexm_bt simulated lab", "seed": seed, "images": n, "format": "vexm_bt/sim/FORMAT.md"},
-           "images": images, "annotations": annotations, "categories": CATEGORIES, "relations": relations}
-    path = out / "annotations.json"
-    path.write_text(json.dumps(doc), encoding="utf-8")
-    return path
+    return writer.close()
 
 
 def decode_rle(seg: dict) -> np.ndarray:

@@ -6,7 +6,6 @@ import dataclasses
 import math
 
 import numpy as np
-import pybullet as p
 
 from vexm_bt.drivers.base import Intrinsics
 
@@ -42,6 +41,8 @@ class CameraModel:
 
     def projection(self) -> list[float]:
         """An OpenGL projection whose pixels match :attr:`intrinsics` exactly."""
+        from vexm_bt.sim.bullet import pybullet as p
+
         k, n = self.intrinsics, self.near
         return list(p.computeProjectionMatrix(-n * k.cx / k.fx, n * (k.width - k.cx) / k.fx,
                                               -n * (k.height - k.cy) / k.fy, n * k.cy / k.fy, n, self.far))
@@ -58,6 +59,8 @@ class RenderResult:
 
 def render(pb, camera: CameraModel, eye, forward, up, lighting: dict | None = None) -> RenderResult:
     """Render the view from ``eye`` along ``forward`` with the CPU (tiny) renderer."""
+    from vexm_bt.sim.bullet import pybullet as p
+
     eye = np.asarray(eye, dtype=float)
     view = pb.computeViewMatrix(eye.tolist(), (eye + np.asarray(forward)).tolist(), list(up))
     w, h, rgba, zbuf, seg = pb.getCameraImage(camera.width, camera.height, view, camera.projection(),

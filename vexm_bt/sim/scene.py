@@ -14,11 +14,11 @@ import math
 from collections.abc import Iterable
 
 import numpy as np
-import pybullet as p
-from pybullet_utils import bullet_client
 
 from vexm_bt.atoms import Atom
 from vexm_bt.sim import props, quiet_fds
+from vexm_bt.sim.bullet import bullet_client
+from vexm_bt.sim.bullet import pybullet as p
 from vexm_bt.sim.geometry import Rect, quat_yaw, yaw_quat
 from vexm_bt.sim.layout import Layout, Prop, make_layout, person_yaw
 from vexm_bt.sim.robot import CAMERA, FINGER_CLOSED, FINGERS, HAND, SHOULDER, RobotBody, solve_arm

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
-
-import pybullet as p
 
 Vec3 = tuple[float, float, float]
 RGBA = tuple[float, float, float, float]
@@ -44,18 +43,34 @@ def _rgba(c: Sequence[float]) -> RGBA:
     return c if len(c) == 4 else (*c, 1.0)  # type: ignore[return-value]
 
 
-_GEOM = {"box": p.GEOM_BOX, "cylinder": p.GEOM_CYLINDER, "sphere": p.GEOM_SPHERE}
+def euler_quat(rpy: Sequence[float]) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of roll, pitch, yaw about fixed x, y, z (pybullet's getQuaternionFromEuler, without pybullet)."""
+    cr, sr = math.cos(rpy[0] / 2), math.sin(rpy[0] / 2)
+    cp, sp = math.cos(rpy[1] / 2), math.sin(rpy[1] / 2)
+    cy, sy = math.cos(rpy[2] / 2), math.sin(rpy[2] / 2)
+    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+
+
+def euler_matrix(rpy: Sequence[float]) -> list[list[float]]:
+    """The rotation matrix (rows) of :func:`euler_quat`: Rz(yaw) Ry(pitch) Rx(roll)."""
+    x, y, z, w = euler_quat(rpy)
+    return [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
 
 
 def _arrays(parts: Sequence[Part]) -> dict:
+    from vexm_bt.sim.bullet import pybullet  # building bodies needs it; describing them does not
+
+    geom = {"box": pybullet.GEOM_BOX, "cylinder": pybullet.GEOM_CYLINDER, "sphere": pybullet.GEOM_SPHERE}
     kw: dict = {"shapeTypes": [], "halfExtents": [], "radii": [], "lengths": [], "pos": [], "orn": []}
     for part in parts:
-        kw["shapeTypes"].append(_GEOM[part.shape])
+        kw["shapeTypes"].append(geom[part.shape])
         kw["halfExtents"].append(list(part.size) if part.shape == "box" else [0.0, 0.0, 0.0])
         kw["radii"].append(part.size[0] if part.shape != "box" else 0.0)
         kw["lengths"].append(part.size[1] if part.shape == "cylinder" else 0.0)
         kw["pos"].append(list(part.pos))
-        kw["orn"].append(list(p.getQuaternionFromEuler(part.rpy)))
+        kw["orn"].append(list(euler_quat(part.rpy)))
     return kw
 
 
@@ -103,11 +118,10 @@ class LinkSpec:
     axis: Vec3 = (0.0, 0.0, 1.0)
 
 
-_JOINT = {"revolute": p.JOINT_REVOLUTE, "fixed": p.JOINT_FIXED}
-
-
 def build_articulated(pb, base_parts: Sequence[Part], links: Sequence[LinkSpec], pos: Sequence[float], orn: Sequence[float] = (0, 0, 0, 1)) -> int:
     """A static articulated body (all masses 0): joints move only when reset, never by physics."""
+    from vexm_bt.sim.bullet import pybullet
+
     base_col, base_vis = shape_ids(pb, base_parts)
     ids = [shape_ids(pb, link.parts) for link in links]
     n = len(links)
@@ -121,7 +135,7 @@ def build_articulated(pb, base_parts: Sequence[Part], links: Sequence[LinkSpec],
         linkInertialFramePositions=[[0, 0, 0]] * n,
         linkInertialFrameOrientations=[[0, 0, 0, 1]] * n,
         linkParentIndices=[link.parent + 1 for link in links],  # pybullet counts the base as 0
-        linkJointTypes=[_JOINT[link.joint] for link in links],
+        linkJointTypes=[{"revolute": pybullet.JOINT_REVOLUTE, "fixed": pybullet.JOINT_FIXED}[link.joint] for link in links],
         linkJointAxis=[list(link.axis) for link in links],
     )
     paint(pb, body, -1, base_parts)
@@ -140,7 +154,7 @@ def parts_extent(parts: Sequence[Part]) -> tuple[float, float, float, float, flo
             half = (part.size[0], part.size[0], part.size[1] / 2)
         else:
             half = (part.size[0],) * 3
-        rot = [p.getMatrixFromQuaternion(p.getQuaternionFromEuler(part.rpy))[3 * i: 3 * i + 3] for i in range(3)]
+        rot = euler_matrix(part.rpy)
         for i in range(3):
             reach = sum(abs(rot[i][j]) * half[j] for j in range(3))
             lo[i] = min(lo[i], part.pos[i] - reach)

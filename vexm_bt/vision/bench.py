@@ -144,13 +144,23 @@ def bench_vision(frames: int, seed: int, models_dir=None, baseline_models=None, 
             heads.detect(image_list(x), feats)
 
     baseline = _time_detectors(views, two_passes)
+
+    def torch_backbone(rgb):
+        x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float().div_(255.0)
+        with torch.no_grad():
+            d.backbone(x)
+
+    torch_times = _time_detectors(views, torch_backbone) if d.engine == "onnx" else None
     whole = np.sum([times[p] for p in PARTS], axis=0)
     stat = lambda v: {"median_ms": round(float(np.median(v)), 2), "p95_ms": round(float(np.percentile(v, 95)), 2)}  # noqa: E731
     out = {"median_ms": stat(whole)["median_ms"], "p95_ms": stat(whole)["p95_ms"], "frames": frames, "size": [320, 240],
            "threads": torch.get_num_threads(), "atoms_per_check": round(float(np.mean(n_atoms)), 1),
            "parts": {p: stat(times[p]) for p in PARTS}, "baseline_two_detector_passes": stat(baseline),
            "ratio_vs_baseline": round(float(np.median(whole) / np.median(baseline)), 2),
-           "camera_period_ms": 33.3}
+           "camera_period_ms": 33.3, "engine": d.engine}
+    if torch_times is not None:  # the same backbone in torch, on the same frames
+        out["backbone_torch"] = stat(torch_times)
+        out["ratio_backbone_engine_vs_torch"] = round(float(np.median(times["backbone"]) / np.median(torch_times)), 2)
     if baseline_models:
         detectors = np.sum([times[p] for p in PARTS[:3]], axis=0)
         previous = _previous_design(views, baseline_models)
@@ -163,7 +173,8 @@ def bench_vision(frames: int, seed: int, models_dir=None, baseline_models=None, 
 
 
 def format_bench(result: dict) -> str:
-    rows = [f"visual stream at {result['size'][0]}x{result['size'][1]}, {result['frames']} frames, {result['threads']} threads",
+    rows = [f"visual stream at {result['size'][0]}x{result['size'][1]}, {result['frames']} frames, {result['threads']} threads, "
+            f"backbone in {result.get('engine', 'torch')}",
             f"{'part':<16} {'median ms':>10} {'p95 ms':>8}"]
     for part, s in result["parts"].items():
         rows.append(f"{part:<16} {s['median_ms']:10.2f} {s['p95_ms']:8.2f}")
@@ -172,6 +183,10 @@ def format_bench(result: dict) -> str:
     rows.append(f"{'baseline':<16} {b['median_ms']:10.2f} {b['p95_ms']:8.2f}   (the two detectors as separate networks)")
     rows.append(f"ratio whole / baseline: {result['ratio_vs_baseline']:.2f}; whole / camera period (33.3 ms): "
                 f"{result['median_ms'] / result['camera_period_ms']:.2f}")
+    if "backbone_torch" in result:
+        b = result["backbone_torch"]
+        rows.append(f"{'backbone, torch':<16} {b['median_ms']:10.2f} {b['p95_ms']:8.2f}   "
+                    f"(ratio {result['ratio_backbone_engine_vs_torch']:.2f} for the engine above)")
     if "previous_design_detectors" in result:
         a, b = result["detectors"], result["previous_design_detectors"]
         rows.append(f"{'detectors':<16} {a['median_ms']:10.2f} {a['p95_ms']:8.2f}   (backbone and both heads)")

@@ -43,18 +43,32 @@ class StableBox:
     frame: int
 
 
-class Detectors:
-    """The objects and the hands detectors, loaded from ``models_dir`` (``models/`` by default)."""
+ENGINES = ("auto", "onnx", "torch")
 
-    def __init__(self, models_dir: Path | None = None, threads: int | None = None):
+
+class Detectors:
+    """The objects and the hands detectors, loaded from ``models_dir`` (``models/`` by default).
+
+    ``engine`` runs the shared backbone: "onnx" in ONNX Runtime (vexm_bt/vision/onnx_backbone.py),
+    "torch" in torch, "auto" in ONNX Runtime where its file and package are there, else torch."""
+
+    def __init__(self, models_dir: Path | None = None, threads: int | None = None, engine: str = "auto"):
         import torch
 
-        from vexm_bt.vision import model_files
+        from vexm_bt.vision import model_files, onnx_backbone
 
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
         if threads:
             torch.set_num_threads(threads)
         self.backbone, self.objects, self.objects_manifest = model_files.load_objects(models_dir)
         self.hands, self.hands_manifest = model_files.load_hands(models_dir, self.objects_manifest, self.backbone.out_channels)
+        fast = None
+        if engine != "torch":
+            fast = onnx_backbone.load(Path(models_dir or model_files.MODELS_DIR), self.objects_manifest["sha256"], threads,
+                                      required=engine == "onnx")
+        self.run_backbone = fast or self.backbone
+        self.engine = "onnx" if fast is not None else "torch"
         self._torch = torch
 
     def features(self, rgb: np.ndarray):
@@ -62,7 +76,7 @@ class Detectors:
         torch = self._torch
         x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float().div_(255.0)
         with torch.no_grad():
-            return x, self.backbone(x)
+            return x, self.run_backbone(x)
 
     def detect(self, rgb: np.ndarray, score_thresh: float = SCORE_THRESH) -> FrameDetections:
         from vexm_bt.vision.detector import active_features, image_list

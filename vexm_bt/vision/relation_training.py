@@ -45,8 +45,9 @@ def camera_pose_of(view):
     return CameraPose(k.fx, k.fy, k.cx, k.cy, eye, fwd, up)
 
 
-def labelled_views(scene_seeds, stream, progress: bool = False) -> Iterator[LabelledView]:
-    """Perceive views of the scenes (one frame each) and label their atoms from the ground truth."""
+def labelled_views(scene_seeds, stream, progress: bool = False, extra_views=()) -> Iterator[LabelledView]:
+    """Perceive views of the scenes (one frame each), then ``extra_views`` (e.g. the views lab tasks take at
+    their checks, :mod:`vexm_bt.sim.task_views`), and label their atoms from the ground truth."""
     from rich.progress import track
 
     from vexm_bt.sim.dataset import sample_views
@@ -54,17 +55,11 @@ def labelled_views(scene_seeds, stream, progress: bool = False) -> Iterator[Labe
 
     seeds = list(scene_seeds)
     rng = np.random.default_rng(seeds[0] if seeds else 0)
-    views = sample_views(seeds, rng, CameraModel())
+    views = itertools.chain(sample_views(seeds, rng, CameraModel()), extra_views)
     for view in track(views, total=len(seeds) * VIEWS_PER_SCENE, description="perceiving scenes", disable=not progress):
         stream.reset()
         stream.push(view.rgb, view.depth, camera_pose_of(view))
-        perception = stream.perceive()
-        visible = view.truth.visible()
-        atoms = []
-        for atom in view.truth.candidates():
-            if atom.predicate == "found" or all(a in visible for a in atom.args if a != "robot"):
-                atoms.append((atom, view.truth.holds(atom)))
-        yield LabelledView(perception, atoms)
+        yield LabelledView(stream.perceive(), view.labelled_atoms())
 
 
 def _fit_net(X: np.ndarray, y: np.ndarray, seed: int) -> dict[str, np.ndarray]:
@@ -86,9 +81,11 @@ def _fit_net(X: np.ndarray, y: np.ndarray, seed: int) -> dict[str, np.ndarray]:
     return net
 
 
-def train_relations(scene_seeds, out_dir: Path, stream, seed: int = 0, command: str = "", progress: bool = True) -> dict:
+def train_relations(scene_seeds, out_dir: Path, stream, seed: int = 0, command: str = "", progress: bool = True,
+                    extra_views=()) -> dict:
+    """Fit the relation networks and priors on perceived views of ``scene_seeds`` and ``extra_views``."""
     out_dir = Path(out_dir)
-    views = list(labelled_views(scene_seeds, stream, progress))
+    views = list(labelled_views(scene_seeds, stream, progress, extra_views))
     n = len(ENTITIES)
     holds = {r: np.zeros((n, n)) for r in RELATIONS}
     seen = {r: np.zeros((n, n)) for r in RELATIONS}
@@ -147,13 +144,14 @@ def train_relations(scene_seeds, out_dir: Path, stream, seed: int = 0, command: 
     return manifest
 
 
-def evaluate_relations(scene_seeds, stream, progress: bool = False) -> dict:
+def evaluate_relations(scene_seeds, stream, progress: bool = False, views: str = "random") -> dict:
     """Per relation: accuracy, atoms counted, and the true-positive and true-negative rates."""
     right = dict.fromkeys(RELATIONS, 0)
     total = dict.fromkeys(RELATIONS, 0)
     pos = {r: [0, 0] for r in RELATIONS}
     neg = {r: [0, 0] for r in RELATIONS}
-    for v in labelled_views(scene_seeds, stream, progress):
+    for v in (labelled_views(scene_seeds, stream, progress) if views == "random"
+              else labelled_views((), stream, progress, _task_views(scene_seeds))):
         probs = stream.relations.probabilities([a for a, _ in v.atoms], v.perception)
         for atom, truth in v.atoms:
             said = probs.get(atom, 0.0) >= 0.5
@@ -170,8 +168,15 @@ def evaluate_relations(scene_seeds, stream, progress: bool = False) -> dict:
             "n": int(sum(total.values())), "detail": detail}
 
 
-def evaluate_detectors(scene_seeds, stream, progress: bool = False) -> dict:
-    """mAP@0.5 of both detectors on views of the scenes, against the renderer's exact boxes."""
+def _task_views(seeds):
+    from vexm_bt.sim.task_views import views_of_runs
+
+    return views_of_runs(seeds)
+
+
+def evaluate_detectors(scene_seeds, stream, progress: bool = False, views: str = "random") -> dict:
+    """mAP@0.5 of both detectors on views of the scenes (``views="tasks"``: of one task run per seed, at its
+    checks), against the renderer's exact boxes."""
     from rich.progress import track
 
     from vexm_bt.sim.dataset import sample_views
@@ -182,7 +187,9 @@ def evaluate_detectors(scene_seeds, stream, progress: bool = False) -> dict:
     seeds = list(scene_seeds)
     rng = np.random.default_rng(seeds[0] if seeds else 0)
     images, truths = [], {"objects": [], "hands": []}
-    for view in track(itertools.islice(sample_views(seeds, rng, CameraModel()), len(seeds) * VIEWS_PER_SCENE),
+    source = (itertools.islice(sample_views(seeds, rng, CameraModel()), len(seeds) * VIEWS_PER_SCENE) if views == "random"
+              else _task_views(seeds))
+    for view in track(source,
                       total=len(seeds) * VIEWS_PER_SCENE, description="rendering scenes", disable=not progress):
         images.append(view.rgb.copy())
         for kind, classes in (("objects", OBJECT_CLASSES), ("hands", HAND_CLASSES)):

@@ -50,6 +50,8 @@ class DetectorTrainConfig:
     boost: float = 3.0  # images that show an item (objects) or a hand (hands) are drawn this many times as often
     class_weight_power: float = 0.5  # RoI loss weight of a class: (median boxes / its boxes) ** power
     joint_hands: bool = True  # objects: train the hands heads beside the objects heads (the backbone learns hands too)
+    init: str | None = None  # objects: a models folder whose detectors' weights this run starts from (fine-tuning)
+    init_sha256: dict | None = None  # the checksums of those weights, filled in when read
 
 
 def _lr(cfg: DetectorTrainConfig, it: int) -> float:
@@ -66,6 +68,22 @@ def _split(targets: list[dict], n_objects: int) -> tuple[list[dict], list[dict]]
         objects.append({"boxes": t["boxes"][is_obj], "labels": t["labels"][is_obj]})
         hands.append({"boxes": t["boxes"][~is_obj], "labels": t["labels"][~is_obj] - n_objects})
     return objects, hands
+
+
+def _start_from(folder: Path, backbone, models: dict) -> dict:
+    """Load a models folder's detectors into this run's backbone and heads (same design and classes); their checksums."""
+    init_backbone, init_objects, manifest = model_files.load_objects(folder)
+    if tuple(init_objects.classes) != tuple(models["objects"].classes):
+        raise VexmError(f"its objects detector has other classes ({', '.join(init_objects.classes)})", source=str(folder),
+                        fix="fine-tune from a models folder of this design, or train from scratch without --init")
+    backbone.load_state_dict(init_backbone.state_dict())
+    models["objects"].load_state_dict(init_objects.state_dict())
+    shas = {"objects": manifest["sha256"]}
+    if "hands" in models:
+        hands, hands_manifest = model_files.load_hands(folder, manifest, channels=backbone.out_channels)
+        models["hands"].load_state_dict(hands.state_dict())
+        shas["hands"] = hands_manifest["sha256"]
+    return shas
 
 
 def train_detector(cfg: DetectorTrainConfig, out_dir: Path, command: str = "", progress: bool = True) -> dict:
@@ -106,6 +124,8 @@ def train_detector(cfg: DetectorTrainConfig, out_dir: Path, command: str = "", p
     models[cfg.kind].set_class_weights(list(counts[:n_obj] if joint else counts), power=cfg.class_weight_power)
     if joint:
         models["hands"].set_class_weights(list(counts[n_obj:]), power=cfg.class_weight_power)
+    if cfg.init and cfg.kind == "objects":
+        cfg.init_sha256 = _start_from(Path(cfg.init), backbone, models)
     trained = [p for m in models.values() for p in m.parameters()]
     if cfg.kind == "objects":
         trained += list(backbone.parameters())
@@ -115,8 +135,9 @@ def train_detector(cfg: DetectorTrainConfig, out_dir: Path, command: str = "", p
     if resume_path.exists():
         state = torch.load(resume_path, weights_only=True)
         saved = state["config"]
-        if any(saved.get(k) != getattr(cfg, k) for k in ("data", "seed", "batch_size", "joint_hands")):
-            raise VexmError("the resume file was written by a run with other data, seed, batch size or joint_hands", source=str(resume_path),
+        if any(saved.get(k) != getattr(cfg, k) for k in ("data", "seed", "batch_size", "joint_hands", "init_sha256")):
+            raise VexmError("the resume file was written by a run with other data, seed, batch size, joint_hands or --init",
+                            source=str(resume_path),
                             fix="start it with the same options, or delete the resume file to start afresh")
         backbone.load_state_dict(state["backbone"])
         for name, m in models.items():

@@ -37,6 +37,8 @@ class SearchHandle(GoalHandle):
     atom -> probability that it holds.
     """
 
+    policy = "visual"  # the kind of search, as the log and the view name it ("scan", "a3c-lstm", "reveal")
+
     def __init__(self, target: str, budget: int):
         super().__init__(f"search({target})")
         self.target = target

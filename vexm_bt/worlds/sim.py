@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -70,6 +70,8 @@ class SimWorld(World):
 
             self.vision = VisionChecks(self.lab, vision)
         self._initial = self.truth.state()
+        # called with the atoms of each check or search look before it is answered (the task-view dataset records there)
+        self.look_observers: list[Callable[[Sequence[Atom]], None]] = []
 
     @staticmethod
     def _search_agent(search: str | None, policy_path, seed: int):
@@ -118,6 +120,8 @@ class SimWorld(World):
         return self.sense(atoms, expected)
 
     def sense(self, atoms: Sequence[Atom], expected: Sequence[bool] | None = None) -> list[float]:
+        for observe in self.look_observers:
+            observe(atoms)
         found_person = Atom("found", ("robot", "person"))
         if self.vision is not None:
             out = self.vision.sense(atoms, expected)
@@ -131,6 +135,8 @@ class SimWorld(World):
 
     def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
         """What the robot sees about ``names``: the stream's probabilities (vision) or the true atoms with 1 (oracle)."""
+        for observe in self.look_observers:
+            observe([Atom("found", ("robot", n)) for n in names])
         if self.vision is not None:
             return self.vision.perceive_about(names)
         return {a: 1.0 for a in self.truth.atoms(about=names)}

@@ -41,6 +41,8 @@ class _TimedGoal(GoalHandle):
 class _RevealSearch(SearchHandle):
     """The symbolic search stand-in: a few steps, then it reveals what the world holds."""
 
+    policy = "reveal"
+
     def __init__(self, world: SymbolicWorld, target: str, budget: int, steps_needed: int):
         super().__init__(target, budget)
         self._world, self._needed = world, steps_needed
@@ -87,10 +89,14 @@ class SymbolicWorld(World):
 
     def _execute(self, step: Step) -> str | None:
         """Apply the step (or a fault of it); an error string when it cannot run here."""
-        unmet = [str(p) for p in step.pre if not holds(frozenset(self.atoms), p)]
+        before = frozenset(self.atoms)
+        planned, step = step, self.session.in_state(step, before)  # ADL: what it needs and does here, not where planned
+        if step is None:
+            unmet = [str(p) for p in planned.pre if not holds(before, p)] or ["its precondition"]
+            return f"cannot {planned.name}: {', '.join(unmet)} does not hold"
+        unmet = [str(p) for p in step.pre if not holds(before, p)]
         if unmet:
             return f"cannot {step.name}: {', '.join(unmet)} does not hold"
-        before = frozenset(self.atoms)
         nominal = apply_effects(before, step.effects)
         # draw every fault's die in a fixed order so a seed replays the same run
         noop = self.rng.random() < self.fault_rates.get("noop", 0.0)

@@ -15,8 +15,10 @@ drawn from one seeded generator, at most one per event, at these events of the s
 * the hand toggles a lid or door (``lid_stuck``: it does not move).
 
 Each injection, once its effect has settled, is one JSON line on stderr and one message on
-:data:`TOPIC`: ``{"fault", "step", "changed", "effective", "stamp", "sim_time", ...}``, where
-``changed`` lists the atoms that differ from the nominal outcome, as in the sim world's records.
+:data:`TOPIC`: ``{"fault", "step", "changed", "effective", "seq", "stamp", "sim_time", ...}``, where
+``changed`` lists the atoms that differ from the nominal outcome, as in the sim world's records,
+and ``seq`` counts the records from 1. :meth:`ServedFaults.status` goes into every truth message,
+so that a robot run knows when every fault of its last action has come out (``vexm_bt.robot.faults``).
 """
 
 from __future__ import annotations
@@ -31,7 +33,8 @@ from vexm_bt.sim.faults import FaultInjector, fault_record
 
 TOPIC = "/vexm/faults"
 TYPE = "std_msgs/String"
-REST = 0.5  # s the base stands still before a motion counts as ended
+REST = 1.0  # s the base stands still before a motion counts as ended: longer than the pause between two legs of
+# one drive (a tick or two, more on a busy machine), so that a base fault hits the end of an approach, as in the sim world
 MOTION_MIN = 0.5  # m a motion must drive to count as an approach
 SETTLE_TIMEOUT = 6.0  # s of sim time a record waits for dropped things to come to rest
 
@@ -41,6 +44,7 @@ class ServedFaults:
 
     def __init__(self, spec: str, seed: int, lab, truth, publish: Callable[[str, dict], None], stream=None):
         self.injector = FaultInjector(spec, seed)
+        self.spec = spec
         self.lab, self.truth, self.publish = lab, truth, publish
         self.stream = stream if stream is not None else sys.stderr
         self.records: list[dict] = []
@@ -50,6 +54,12 @@ class ServedFaults:
     def armed(self) -> bool:
         return bool(self.injector.probabilities)
 
+    def status(self, motion_pending: bool = False) -> dict:
+        """What a robot run needs to wait for its faults: the topic, the records so far and whether one
+        may still come of what just happened (an effect settling, or a base motion not yet ended)."""
+        pending = self.armed and (bool(self._effects) or motion_pending)
+        return {"topic": TOPIC, "spec": self.spec, "published": len(self.records), "pending": pending}
+
     def draw(self, action: str, args: tuple[str, ...]) -> str | None:
         return self.injector.draw(action, args) if self.armed else None
 
@@ -58,7 +68,7 @@ class ServedFaults:
 
     def record(self, kind: str, step: str, before: Iterable[Atom], after: Iterable[Atom] | None = None, **detail) -> dict:
         rec = fault_record(kind, step, before, self.snapshot() if after is None else after)
-        out = {"fault": kind, "step": step, "changed": rec.changed, "effective": rec.effective,
+        out = {"fault": kind, "step": step, "changed": rec.changed, "effective": rec.effective, "seq": len(self.records) + 1,
                "stamp": round(time.time(), 3), "sim_time": round(self.lab.scene.time, 3), **detail}
         self.records.append(out)
         print(json.dumps(out), file=self.stream, flush=True)

@@ -84,7 +84,8 @@ class LabServer:
         self.arm = ArmBridge(lab, self.faults)
         self.ros.backend = self.arm
         self.camera = CameraTopics(self.view, self.ros, np.random.default_rng(opts.seed + 2), opts.camera_hz)
-        self.truth_topic = TruthPublisher(self.truth, self.ros, opts.truth_hz)
+        self.truth_topic = TruthPublisher(self.truth, self.ros, opts.truth_hz,
+                                          faults=lambda: self.faults.status(motion_pending=self.base.in_motion))
         self.p2os = P2OSEmulator(name="sim-p3dx", backend=self.base, watchdog=2.0)
         pan, tilt = self.head.start()
         self.ptu = PTU46Emulator(backend=self.head, pan=pan, tilt=tilt)

@@ -1,6 +1,6 @@
 """The ground-truth topic of ``vexm sim serve``: the sensed atoms that hold now and where things are.
 
-``/vexm/truth`` (std_msgs/String) carries JSON ``{"stamp", "sim_time", "atoms", "poses", "boxes", "robot"}``
+``/vexm/truth`` (std_msgs/String) carries JSON ``{"stamp", "sim_time", "atoms", "poses", "boxes", "robot", "faults"}``
 at about 10 Hz while someone subscribes (docs/robot-map.md). Relations among things (left,
 right, behind, under, on, inside) are recomputed only for atoms whose objects moved since;
 ``found`` is read from the shared camera render (:mod:`vexm_bt.sim.serve.view`).
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 
 from vexm_bt.atoms import Atom
 from vexm_bt.sim.truth import Truth
@@ -92,8 +93,9 @@ class ServedTruth(Truth):
 class TruthPublisher:
     """Publishes :data:`TOPIC` at ``hz`` while it has subscribers; recomputes only after the scene moved."""
 
-    def __init__(self, truth: ServedTruth, server, hz: float = 10.0):
+    def __init__(self, truth: ServedTruth, server, hz: float = 10.0, faults: Callable[[], dict] | None = None):
         self.truth, self.server, self.period = truth, server, 1.0 / hz
+        self.faults = faults  # the fault status of each message (ServedFaults.status), read when it is sent
         self._next = 0.0
         self._version = -1
         self._view_version = -1
@@ -107,7 +109,10 @@ class TruthPublisher:
             self._body = {"atoms": sorted(map(str, atoms)), "poses": self.truth.poses(), "boxes": self.truth.boxes(),
                           "robot": [round(r.x, 4), round(r.y, 4), round(r.yaw, 4)]}
             self._version, self._view_version = s.version, self.truth.view.version
-        return {"stamp": round(time.time(), 3), "sim_time": round(s.time, 3), **self._body}
+        out = {"stamp": round(time.time(), 3), "sim_time": round(s.time, 3), **self._body}
+        if self.faults is not None:
+            out["faults"] = self.faults()
+        return out
 
     def step(self, now: float) -> None:
         if now < self._next or not self.server.subscribers(TOPIC):
