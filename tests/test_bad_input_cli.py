@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.test_lab_tasks import _shared_session
 from vexm_bt import trees
 from vexm_bt.__main__ import main as entry
 from vexm_bt.cli import build_parser, main
@@ -165,16 +166,6 @@ def test_bad_seed_ranges_of_eval_and_experiment(capsys, tmp_path, seeds):
 
 
 # ---------------------------------------------------------------- the run folder on every way out
-
-_SESSIONS: dict[tuple, PlanningSession] = {}
-
-
-def _shared_session(domain, problem, **kwargs) -> PlanningSession:
-    key = (str(Path(domain).resolve()), str(Path(problem).resolve()), tuple(sorted(kwargs.items())))
-    if key not in _SESSIONS:
-        _SESSIONS[key] = PlanningSession(domain, problem, **kwargs)
-    return _SESSIONS[key]
-
 
 def _raise_at_tick(monkeypatch, at: int, error: BaseException) -> None:
     tick = Executive.tick

@@ -170,20 +170,18 @@ class _Loader(_BoundedComposer, *_EVENT_BASES, SafeConstructor, Resolver):
 
 def compose(text: str, source: str, budget: NodeBudget | None = None) -> yaml.Node | None:
     """The node graph of ``text`` (None when empty); ``budget`` shares the node bound across files."""
-    loader = _Loader(text, source, budget)
-    try:
-        return loader.get_single_node()
-    except ReaderError as exc:
-        raise _character_error(exc, text, source) from None
-    finally:
-        loader.dispose()
+    return _run_loader(text, source, budget, "get_single_node")
 
 
 def load(text: str, source: str):
     """``yaml.safe_load`` within the same bounds."""
-    loader = _Loader(text, source, None)
+    return _run_loader(text, source, None, "get_single_data")
+
+
+def _run_loader(text: str, source: str, budget: NodeBudget | None, method: str):
+    loader = _Loader(text, source, budget)
     try:
-        return loader.get_single_data()
+        return getattr(loader, method)()
     except ReaderError as exc:
         raise _character_error(exc, text, source) from None
     finally:
