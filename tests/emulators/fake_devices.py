@@ -4,21 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 
-from vexm_bt.drivers.base import BaseLimits, Device
+from vexm_bt.drivers.base import BaseLimits, Device, FlagConnection
 
 
-class _Fake(Device):
-    _connected = False
-
-    def connect(self) -> None:
-        self._connected = True
-
-    def disconnect(self) -> None:
-        self._connected = False
-
-    @property
-    def is_connected(self) -> bool:
-        return self._connected
+class _Fake(FlagConnection, Device):
+    pass
 
 
 class FakeSimDevice(_Fake):

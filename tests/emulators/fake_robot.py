@@ -8,22 +8,19 @@ from __future__ import annotations
 
 import math
 
-from vexm_bt.drivers.base import Arm, ArmLimits, ArmState, Base, BaseLimits, PanTilt, PanTiltLimits, PanTiltState, Pose2D
+from vexm_bt.drivers.base import (
+    Arm,
+    ArmLimits,
+    ArmState,
+    Base,
+    BaseLimits,
+    FlagConnection,
+    PanTilt,
+    PanTiltLimits,
+    PanTiltState,
+    Pose2D,
+)
 from vexm_bt.drivers.goals import DoneGoal, GoalHandle
-
-
-class _Conn:
-    _connected = False
-
-    def connect(self) -> None:
-        self._connected = True
-
-    def disconnect(self) -> None:
-        self._connected = False
-
-    @property
-    def is_connected(self) -> bool:
-        return self._connected
 
 
 class _Stepped(GoalHandle):
@@ -44,7 +41,7 @@ class _Stepped(GoalHandle):
         self.device.stops += 1
 
 
-class FakeBase(_Conn, Base):
+class FakeBase(FlagConnection, Base):
     def __init__(self, x: float = 0.0, y: float = 0.0, theta: float = 0.0, polls: int = 3):
         self.limits = BaseLimits(max_distance=3.0)
         self.pose = Pose2D(x, y, theta)
@@ -79,7 +76,7 @@ class FakeBase(_Conn, Base):
             self.goal.cancel()
 
 
-class FakeArm(_Conn, Arm):
+class FakeArm(FlagConnection, Arm):
     def __init__(self, joints: tuple[float, ...] | None = None, polls: int = 2, limits: ArmLimits | None = None):
         from vexm_bt.robot.body import STOW, to_jaco
 
@@ -120,7 +117,7 @@ class FakeArm(_Conn, Arm):
         self.stops += 1
 
 
-class FakePanTilt(_Conn, PanTilt):
+class FakePanTilt(FlagConnection, PanTilt):
     def __init__(self, polls: int = 1):
         self.limits = PanTiltLimits()
         self.pan = self.tilt = 0.0

@@ -45,6 +45,22 @@ class Device(abc.ABC):
             self.disconnect()
 
 
+class FlagConnection:
+    """Connection kept as a flag: for devices with no link of their own (the simulator's, the tests' fakes)."""
+
+    _connected = False
+
+    def connect(self) -> None:
+        self._connected = True
+
+    def disconnect(self) -> None:
+        self._connected = False
+
+    @property
+    def is_connected(self) -> bool:
+        return self._connected
+
+
 # ---------------------------------------------------------------- base
 
 

@@ -21,6 +21,7 @@ from vexm_bt.drivers.base import (
     Base,
     BaseLimits,
     Camera,
+    FlagConnection,
     Frame,
     PanTilt,
     PanTiltLimits,
@@ -41,23 +42,13 @@ def sim_arm_limits(reach: float = 0.9, max_joint_speed: float = math.radians(36)
     return ArmLimits(max_joint_speed=max_joint_speed, reach=reach, workspace_min_z=-(rb.SHOULDER[2] - 0.01))
 
 
-class _Device:
+class _Device(FlagConnection):
     """Connection bookkeeping shared by the simulated devices."""
 
     def __init__(self, scene, poll_dt: float):
         self.scene = scene
         self.poll_dt = poll_dt
         self._connected = True  # the scene exists, so the device does
-
-    def connect(self) -> None:
-        self._connected = True
-
-    def disconnect(self) -> None:
-        self._connected = False
-
-    @property
-    def is_connected(self) -> bool:
-        return self._connected
 
 
 class _Motion(GoalHandle):
