@@ -303,9 +303,11 @@ class _ActionGoal(GoalHandle):
 
     def _poll(self) -> None:
         if time.monotonic() > self.deadline:
+            # fail first: the driver's "preempted" reply to the cancel comes on another thread
+            # and must find the goal already finished with the timeout as its reason
+            self.fail(f"{self.client.server_name} goal timed out after {self.arm.config.goal_timeout} s (cancelled)")
             if self.goal is not None:
                 self.goal.cancel()
-            self.fail(f"{self.client.server_name} goal timed out after {self.arm.config.goal_timeout} s (cancelled)")
 
     def _cancel(self) -> None:
         # a goal still waiting for in/start has no roslibpy goal: send() sees the cancel and skips
