@@ -10,7 +10,7 @@ import pytest
 from py_trees.common import Status
 
 from vexm_bt.atoms import Atom, parse_literal
-from vexm_bt.bt.behaviours import Check, Execute, Search
+from vexm_bt.bt.behaviours import Check, Execute, Replan, Search
 from vexm_bt.bt.idioms import StandaloneOwner
 from vexm_bt.bt.plan_node import PlanNode
 from vexm_bt.drivers.goals import GoalHandle, GoalStatus
@@ -319,6 +319,29 @@ def test_retry_budget_stops_an_endless_failure(session):
     repairs = [e for e in rt.log.recent if e["event"] == "repair"]
     assert [e["ok"] for e in repairs][-1] is False
     assert repairs[-1]["reason"] == "retry budget of 3 spent"
+
+
+def test_step_that_fails_after_every_successful_recovery_stops_at_the_budget(session):
+    """A repair whose first step works resets the in-a-row counter; the same step failing again each
+    time must still end (a sim hand-over looped lower-arm, raise-arm, fail, for ever)."""
+    plan = open_toolbox_plan(session)
+    rt = runtime_for(session, DoubleWorld(session), retries=3)
+    node = PlanNode(plan)
+    setup_tree(node, rt)
+    k = len(plan.steps) - 1
+    repair = Replan("post open", node, k, (), None)
+    repair.setup(runtime=rt)
+    for attempt in range(3):
+        node.repairs = 0  # the repaired plan's first step succeeded
+        repair.tick_once()
+        assert repair.status is Status.FAILURE and node.pending is not None, attempt  # replanned: the retry goes on
+        node.pending = None
+    node.repairs = 0
+    repair.tick_once()
+    assert node.pending is None and rt.stats["replans"] == 3
+    last = events(rt, "repair")[-1]
+    assert last["ok"] is False
+    assert last["reason"] == f"retry budget of 3 spent on {node.step_name(k)} (it failed again after each repair)"
 
 
 def test_repair_counter_resets_when_an_action_succeeds(session):

@@ -15,12 +15,13 @@ from tests.test_lab_tasks import _check_log, _shared_session
 from tests.test_sim_tasks import _run
 from vexm_bt import trees
 
-# Measured with the committed models (fine-tuned on task views): every lab task's first check,
-# closeto(robot, door) at the start spot, reads 0.0 (the door fills the frame and is read as floor), and
-# the repair then finds no plan (docs/vision.md, "What the committed models reach"). These tests say what
-# must work; they are not run while that holds (confirming the known failure costs CI minutes); take the
-# mark off, and they run, once it is fixed.
-pytestmark = pytest.mark.xfail(run=False, reason="the visual stream does not yet carry the lab tasks (issue 10: the start check)")
+# Measured with the committed models: the start and approach checks hold (the robot's place comes from
+# odometry and the map), but seven of eight runs stop at the first grasp's post-check, holding(robot, item)
+# read 0.30-0.47 with the item in the hand, and the eighth at the hand-over's closeto(robothand, hand)
+# (docs/vision.md, "What the committed models reach"). These tests say what must work; they are not run
+# while that holds (confirming the known failure costs CI minutes); take the mark off, and they run, once
+# it is fixed.
+pytestmark = pytest.mark.xfail(run=False, reason="the visual stream does not yet carry the lab tasks (issue 10: holding after the grasp)")
 
 SEEDS = 4
 OBJECTS = {"bring_object": ("spraybottle", "screwdriver", "hammer", "cup"), "put_away": ("screwdriver", "hammer", "spanner")}

@@ -199,11 +199,13 @@ def cmd_run(args) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
+        # a robot whose faults nobody injects (a real one) has null fault counts: say so instead of "None"
+        faults = (f"faults {summary['faults_detected']}/{summary['faults_injected']} detected, {summary['faults_recovered']} recovered"
+                  if summary.get("faults_scored", True) else "faults not scored (none injected by us)")
         print(
             f"{summary['status']}: {summary['actions_executed']} actions, {summary['checks']} checks, "
             f"{summary['failures_detected']} failures detected, {summary['searches']} searches, "
-            f"{summary['replans']} replans, faults {summary['faults_detected']}/{summary['faults_injected']} detected, "
-            f"{summary['faults_recovered']} recovered; {summary['ticks']} ticks in {summary['wall_s']:.2f} s; log {summary['log']}"
+            f"{summary['replans']} replans, {faults}; {summary['ticks']} ticks in {summary['wall_s']:.2f} s; log {summary['log']}"
         )
     return EXIT_OK if summary["success"] else EXIT_FAILED
 

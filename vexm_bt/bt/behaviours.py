@@ -219,18 +219,24 @@ class Replan(RuntimeBehaviour):
 
     def update(self) -> Status:
         rt, owner = self.runtime, self.owner
-        if owner.repairs >= rt.budgets.retries:
-            self.feedback_message = f"retry budget of {rt.budgets.retries} spent"
-            rt.log.event("repair", plan=owner.plan_id, step=owner.step_name(self.index), ok=False, reason=self.feedback_message)
+        step = owner.step_name(self.index)
+        # two bounds: repairs in a row, and repairs of one step in all (a repair whose first step succeeds
+        # resets the first; the second ends a loop of "recovery succeeds, the same step fails again")
+        if owner.repairs >= rt.budgets.retries or owner.step_repairs.get(step, 0) >= rt.budgets.retries:
+            again = owner.repairs < rt.budgets.retries
+            self.feedback_message = (f"retry budget of {rt.budgets.retries} spent" +
+                                     (f" on {step} (it failed again after each repair)" if again else ""))
+            rt.log.event("repair", plan=owner.plan_id, step=step, ok=False, reason=self.feedback_message)
             return Status.FAILURE
+        owner.step_repairs[step] = owner.step_repairs.get(step, 0) + 1
         changed = self._write_perception()
         try:
             owner.request_replan(reason=f"{self.phase_word()} of {owner.step_name(self.index)} failed")
         except PlanningError as exc:
             self.feedback_message = exc.message
-            rt.log.event("repair", plan=owner.plan_id, step=owner.step_name(self.index), ok=False, reason=exc.message)
+            rt.log.event("repair", plan=owner.plan_id, step=step, ok=False, reason=exc.message)
             return Status.FAILURE
-        rt.log.event("repair", plan=owner.plan_id, step=owner.step_name(self.index), ok=True, changed=changed)
+        rt.log.event("repair", plan=owner.plan_id, step=step, ok=True, changed=changed)
         self.feedback_message = f"replanned: {len(owner.pending.steps)} steps"
         return Status.FAILURE
 

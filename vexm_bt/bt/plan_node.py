@@ -32,6 +32,8 @@ class PlanNode(py_trees.composites.Sequence):
     When a monitored action fails after a repair asked for a new plan, the remaining
     children are replaced by the new plan's subtrees and the node keeps RUNNING: that is
     the retry. ``repairs`` counts repairs in a row; it resets when an action succeeds.
+    ``step_repairs`` counts the repairs of each step; it does not reset, so a step that fails
+    again after every successful recovery stops the plan after the same budget.
     """
 
     def __init__(self, plan: ParsedPlan, label: str | None = None):
@@ -40,6 +42,7 @@ class PlanNode(py_trees.composites.Sequence):
         self.goal = plan.goal
         self.runtime: Runtime | None = None
         self.repairs = 0
+        self.step_repairs: dict[str, int] = {}  # repairs per step name, never reset while the plan runs
         self.pending: ParsedPlan | None = None
         self.add_children(self._install(plan))
 
@@ -111,6 +114,7 @@ class PlanNode(py_trees.composites.Sequence):
     def tick(self):
         if self.status is not Status.RUNNING and self.runtime is not None:
             self.repairs = 0
+            self.step_repairs = {}
             if not self._still_valid():
                 try:
                     self.request_replan(reason="the belief changed since compile time")

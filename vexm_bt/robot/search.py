@@ -18,10 +18,14 @@ from vexm_bt.robot.plane import wrap
 from vexm_bt.worlds.base import SearchHandle
 
 _D = math.radians
+# The low row looks as far down as the PTU-46 tilts (a head that stops higher is clipped to its own
+# limit): at -40 degrees the Xtion's lower edge met the floor about 0.6 m out, so an item dropped
+# beside the base was never in view; at -47 about 0.45 m. The level row still overlaps it (from 1.75 m).
+LOW_TILT = _D(-47)
 # (egocentric action, pan, tilt) for one heading of the base
 SWEEP: tuple[tuple[str, float, float], ...] = (
-    ("look-down", 0.0, _D(-40)), ("look-left", _D(45), _D(-40)), ("look-left", _D(90), _D(-40)),
-    ("look-right", _D(-45), _D(-40)), ("look-right", _D(-90), _D(-40)), ("look-up", _D(-90), _D(-12)),
+    ("look-down", 0.0, LOW_TILT), ("look-left", _D(45), LOW_TILT), ("look-left", _D(90), LOW_TILT),
+    ("look-right", _D(-45), LOW_TILT), ("look-right", _D(-90), LOW_TILT), ("look-up", _D(-90), _D(-12)),
     ("look-left", _D(-45), _D(-12)), ("look-left", 0.0, _D(-12)), ("look-left", _D(45), _D(-12)),
     ("look-left", _D(90), _D(-12)),
 )

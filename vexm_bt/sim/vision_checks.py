@@ -8,8 +8,10 @@ current view first; the atoms that do not hold there are read again, each group 
 it is about: the robot's own hand (where the arm's forward kinematics puts it), an item (where the
 stream last saw it, else the landmark the check puts it on or in), a landmark (where the map has
 it) or the person (where they were last seen); then the head turns back. Every head move goes
-through the pan-tilt driver. Nothing here reads the simulator's ground truth (the look points come
-from the robot's map, its odometry and what the stream saw).
+through the pan-tilt driver. The robot's own place (CloseTo and InFront of a mapped landmark) is
+read from the base's odometry against the map (vexm_bt/robot/place.py says why). Nothing here
+reads the simulator's ground truth (the look points come from the robot's map, its odometry and
+what the stream saw).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from vexm_bt.atoms import Atom
+from vexm_bt.robot import place
 from vexm_bt.sim.check_focus import LANDMARKS, focus_of, support_of
 from vexm_bt.sim.dataset import camera_in_base
 from vexm_bt.vision.geometry import CameraPose
@@ -41,6 +44,8 @@ class VisionChecks:
         self.map_dir: Path | None = None  # where mental maps go (the run folder's mental_maps/), None: nowhere
         self.maps_written = 0
         self.seen: dict[str, np.ndarray] = {}  # item -> world point where the stream last saw it (odometry + depth)
+        # the robot's map of the lab: the fixed landmarks' footprints (the person moves: pixels find them)
+        self.footprints = {n: prop.rect for n, prop in lab.scene.layout.props.items() if n not in ("person", "floor")}
 
     def _write_map(self, tag: str) -> None:
         """A mental map of the last channel: written for failing checks and search steps, the moments worth seeing."""
@@ -126,11 +131,12 @@ class VisionChecks:
         first = self.stream.open_channel(atoms)
         self._remember(first.perception)
         values = dict(first.V)
+        values.update(self._place_values(atoms, values))
         groups: dict[str, list[Atom]] = {}
         for k, atom in enumerate(atoms):
             focus = focus_of([atom], self.seen)
             wanted = expected is None or expected[k]
-            if focus is not None and wanted and values.get(atom, 0.0) < 0.5:
+            if focus is not None and wanted and values.get(atom, 0.0) < 0.5 and not place.answers(atom, self.footprints):
                 groups.setdefault(focus, []).append(atom)
         body = self.lab.scene.robot
         saved = body.head()
@@ -146,6 +152,17 @@ class VisionChecks:
                 self._move_head(*saved)
         self.last = Channel(tuple(atoms), first.F, values, first.perception, first.timings_ms)
         return self.last
+
+    def _place_values(self, atoms: Sequence[Atom], seen: dict[Atom, float]) -> dict[Atom, float]:
+        """The atoms about the robot's place, from the base's odometry and the map; for the floor the larger of
+        that and what the stream saw (an item lying within reach makes the floor close too)."""
+        odo = self.lab.rig.base.odometry()
+        out = {}
+        for atom in atoms:
+            if place.answers(atom, self.footprints):
+                p = place.probability(atom, (odo.x, odo.y, odo.theta), self.footprints)
+                out[atom] = max(p, seen.get(atom, 0.0)) if atom.args[1] == "floor" else p
+        return out
 
     def sense(self, atoms: Sequence[Atom], expected: Sequence[bool] | None = None) -> list[float]:
         values = self.channel(atoms, expected).V
@@ -173,4 +190,8 @@ class VisionChecks:
         self._fill()
         perception = self.stream.perceive()
         atoms = candidate_atoms(names, perception.objects)
-        return self.stream.relations.probabilities(atoms, perception)
+        out = self.stream.relations.probabilities(atoms, perception)
+        # where the robot stands is known in view or not: its place relative to every mapped landmark named
+        mine = [Atom(pred, ("robot", n)) for n in names for pred in place.PLACE_PREDICATES]
+        out.update(self._place_values([a for a in mine if place.answers(a, self.footprints)], out))
+        return out
