@@ -51,3 +51,17 @@ def test_the_simulators_truth_reads_the_same_thresholds():
     from vexm_bt.sim import truth
 
     assert (truth.CLOSE, truth.FACING, truth.FACING_RANGE) == (place.CLOSE, place.FACING, place.FACING_RANGE)
+
+
+def test_share_in_box_places_the_points_by_the_pose():
+    import numpy as np
+
+    from vexm_bt.sim.vision_checks import share_in_box
+
+    box = Rect(2.0, 0.0, 0.2, 0.1)  # a container's inside, 2 m along x, its floor at 0.1 m and top at 0.3 m
+    ahead = np.array([[2.0, 0.0, 0.2], [2.1, 0.05, 0.15], [1.95, -0.05, 0.25], [2.0, 0.0, 0.6]])  # the last above the rim
+    assert share_in_box(ahead, (0.0, 0.0, 0.0), box, 0.1, 0.3) == 0.75
+    # a robot at (4, 0) facing -x sees the same box 2 m ahead; one at the origin facing -x has it behind
+    assert share_in_box(ahead, (4.0, 0.0, math.pi), box, 0.1, 0.3) == 0.75
+    assert share_in_box(ahead, (0.0, 0.0, math.pi), box, 0.1, 0.3) == 0.0
+    assert share_in_box(np.zeros((0, 3)), (0.0, 0.0, 0.0), box, 0.1, 0.3) == 0.0

@@ -14,7 +14,7 @@ from vexm_bt.vision.model_files import MODELS_DIR
 from vexm_bt.vision.relations import RELATIONS, TABLE_NAMES
 
 MODEL_FILES = ("detector_objects.pt", "detector_objects.manifest.json", "detector_hands.pt", "detector_hands.manifest.json",
-               "segmentation_dpm.npz", "relations.npz")
+               "segmentation_dpm.npz", "relations.npz", "grasp_classifier.pt", "grasp_classifier.manifest.json")
 ROOT = Path(__file__).resolve().parents[1]
 SEEDS = "40000000:40000004"  # never used in training (see the manifests)
 
@@ -22,7 +22,7 @@ SEEDS = "40000000:40000004"  # never used in training (see the manifests)
 def test_every_model_has_a_manifest_with_its_checksum():
     from vexm_bt.vision.model_files import sha256
 
-    for name in ("detector_objects.pt", "detector_hands.pt", "segmentation_dpm.npz", "relations.npz"):
+    for name in ("detector_objects.pt", "detector_hands.pt", "segmentation_dpm.npz", "relations.npz", "grasp_classifier.pt"):
         manifest = json.loads((MODELS_DIR / (name.rsplit(".", 1)[0] + ".manifest.json")).read_text())
         assert manifest["sha256"] == sha256(MODELS_DIR / name), name
         assert manifest["command"].startswith("vexm train "), name
@@ -76,6 +76,7 @@ def models_copy(tmp_path) -> Path:
     ("segmentation_dpm.npz", "corrupt", "vexm train dpm"),
     ("relations.npz", "missing", "vexm train relations"),
     ("relations.npz", "corrupt", "vexm train relations"),
+    ("grasp_classifier.pt", "corrupt", "vexm train grasp"),
 ])
 def test_bad_model_files_give_one_line_naming_the_file_and_the_rebuild(models_copy, capsys, name, damage, rebuild):
     path = models_copy / name

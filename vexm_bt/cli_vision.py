@@ -1,4 +1,4 @@
-"""The visual stream's commands: vexm train detector|hands|dpm|relations, vexm eval detector|relations, vexm bench vision."""
+"""The visual stream's commands: vexm train detector|hands|dpm|relations|grasp, vexm eval detector|relations, vexm bench vision."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pathlib import Path
 
 from vexm_bt.errors import VexmError
 
-TRAIN_COMMANDS = ("detector", "hands", "dpm", "relations")
+TRAIN_COMMANDS = ("detector", "hands", "dpm", "relations", "grasp")
 EVAL_COMMANDS = ("detector", "relations")
 EXIT_OK = 0
 
@@ -39,6 +39,17 @@ def add_train_parsers(train) -> None:
     q.add_argument("--boxes-per-class", type=int, default=100)
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", default="models")
+    q = train.add_parser("grasp", help="train the classifier of what the robot's hand holds, on crops of its box")
+    q.add_argument("--data", action="append", required=True, metavar="DIR",
+                   help="a dataset written by vexm sim dataset (repeat for several; task views show the hand most)")
+    q.add_argument("--val-data", action="append", default=[], metavar="DIR", help="held-out datasets: accuracy into the manifest")
+    q.add_argument("--epochs", type=int, default=30)
+    q.add_argument("--boxes-from", default=None, metavar="DIR",
+                   help="a models folder: its detectors' boxes of the hand are cropped too (as the stream will crop them)")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--threads", type=int, default=1, help="torch threads: the cores free for this job (default 1)")
+    q.add_argument("--out", default="models", help="folder of the weights and manifests")
+    q.add_argument("--no-progress", action="store_true", help="no progress lines (the default when not on a terminal)")
     q = train.add_parser("relations", help="train the relation model (networks and ARD-NMF priors) on perceived scenes")
     q.add_argument("--scenes", default=None, metavar="A:B", help="scene seeds (default: 400 from the reserved training range)")
     q.add_argument("--task-views", type=int, default=0, metavar="N",
@@ -124,6 +135,15 @@ def cmd_train(args: argparse.Namespace) -> int:
 
         manifest = train_dpm(Path(args.data), out, args.boxes_per_class, args.seed, command, progress=_progress(args))
         print(json.dumps({"file": manifest["file"], "classes": manifest["classes"]}), flush=True)
+    elif args.train_command == "grasp":
+        if args.epochs < 1 or args.threads < 1:
+            raise VexmError("--epochs and --threads must be at least 1", fix="e.g. --epochs 30 --threads 1")
+        from vexm_bt.vision.grasp import train_grasp
+
+        manifest = train_grasp([Path(d) for d in args.data], [Path(d) for d in args.val_data], out, args.epochs, args.seed,
+                               command, args.threads, progress=_progress(args),
+                               boxes_from=Path(args.boxes_from) if args.boxes_from else None)
+        print(json.dumps({"file": manifest["file"], "metrics": manifest["metrics"]}), flush=True)
     else:
         from vexm_bt.cli import parse_seed_range
         from vexm_bt.vision.relation_training import TRAIN_SCENES_START, train_relations

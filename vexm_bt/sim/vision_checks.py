@@ -34,6 +34,19 @@ MAX_MAPS = 400  # per run: a long run with many failures still writes a bounded 
 
 
 AIM_TOLERANCE = 0.05  # rad: a head this close to the focus already looks at it
+INNER_MARGIN = 0.03  # m around a container's inside: depth noise and the item's points on the rim
+def share_in_box(points: np.ndarray, pose: tuple[float, float, float], rect, z0: float, z1: float,
+                 margin: float = INNER_MARGIN) -> float:
+    """The share of points (N, 3) in the base frame at ``pose`` (x, y, yaw in the world) that lie in the world box
+    ``rect`` (a floor rectangle) x [z0, z1], grown by ``margin``."""
+    if len(points) == 0:
+        return 0.0
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    x, y = pose[0] + c * points[:, 0] - s * points[:, 1], pose[1] + s * points[:, 0] + c * points[:, 1]
+    in_rect = np.array([rect.contains(px, py, margin) for px, py in zip(x, y)])
+    return float(np.mean(in_rect & (points[:, 2] >= z0 - margin) & (points[:, 2] <= z1 + margin)))
+
+
 class VisionChecks:
     """The stream over a sim lab's camera."""
 
@@ -132,6 +145,7 @@ class VisionChecks:
         self._remember(first.perception)
         values = dict(first.V)
         values.update(self._place_values(atoms, values))
+        self._inside_values(atoms, first.perception, values)
         groups: dict[str, list[Atom]] = {}
         for k, atom in enumerate(atoms):
             focus = focus_of([atom], self.seen)
@@ -147,11 +161,31 @@ class VisionChecks:
                     channel = self.stream.open_channel(group)
                     self._remember(channel.perception)
                     values.update(channel.V)
+                    self._inside_values(group, channel.perception, values)
         finally:
             if max(abs(a - b) for a, b in zip(body.head(), saved)) > 1e-6:
                 self._move_head(*saved)
         self.last = Channel(tuple(atoms), first.F, values, first.perception, first.timings_ms)
         return self.last
+
+    def _inside_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
+        """Inside(item, container) where the map has the container's inside: p(item) when most of the item's
+        back-projected points (placed in the world by the odometry) lie in that box, else what the relation
+        network read. The network has few views of items in the open toolbox to learn from; the points and the
+        map say it directly."""
+        if perception is None:
+            return
+        odo = self.lab.rig.base.odometry()
+        for atom in atoms:
+            if atom.predicate != "inside" or len(atom.args) != 2:
+                continue
+            item, container = atom.args
+            obj, prop = perception.objects.get(item), self.lab.scene.layout.props.get(container)
+            inner = prop.inner() if prop is not None else None
+            if obj is None or inner is None or not obj.geometry.has_points:
+                continue
+            if share_in_box(obj.geometry.points, (odo.x, odo.y, odo.theta), *inner) >= 0.5:
+                values[atom] = max(values.get(atom, 0.0), obj.prob)
 
     def _place_values(self, atoms: Sequence[Atom], seen: dict[Atom, float]) -> dict[Atom, float]:
         """The atoms about the robot's place, from the base's odometry and the map; for the floor the larger of

@@ -30,6 +30,7 @@ class PerceivedObject:
     segment: Segment
     geometry: ObjectGeometry
     holding: float | None = None  # hands only: probability that the hand holds something
+    grasp: dict[str, float] | None = None  # the robot's hand, with a grasp classifier: P(empty), P(item) from its crop
 
 
 @dataclasses.dataclass
@@ -71,8 +72,10 @@ def merge_hands(stable: Sequence[StableBox]) -> list[tuple[str, StableBox, float
 
 
 def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], depths: Sequence[np.ndarray], pose: CameraPose,
-             segmenter: Segmenter) -> Perception:
-    """Stable boxes over the buffer, each segmented (eq. 2) in the frame it came from and back-projected."""
+             segmenter: Segmenter, grasp=None) -> Perception:
+    """Stable boxes over the buffer, each segmented (eq. 2) in the frame it came from and back-projected. With a
+    grasp classifier (vexm_bt/vision/grasp.py) the robot's hand's crop says what it holds, and its holding
+    probability is 1 - P(empty)."""
     stable = stable_boxes(frames)
     h, w = depths[0].shape
     saliencies: dict[int, np.ndarray] = {}
@@ -84,7 +87,10 @@ def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], dept
         seg_cls = name if holding is None else HANDS[name][holding > 0.5]
         seg = segmenter.segment(seg_cls, sb.box, rgbs[f], depths[f], saliencies[f])
         geom = object_geometry(sb.box, seg.us, seg.vs, seg.depth, pose)
-        objects[name] = PerceivedObject(name, sb.prob, sb.box, seg, geom, holding)
+        contents = grasp.of_box(rgbs, sb.box) if grasp is not None and name == "robothand" else None
+        if contents is not None:
+            holding = 1.0 - contents["empty"]
+        objects[name] = PerceivedObject(name, sb.prob, sb.box, seg, geom, holding, contents)
     return Perception(objects, pose, (w, h))
 
 

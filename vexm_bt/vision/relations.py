@@ -180,6 +180,15 @@ class RelationModel:
             if pred == "found":
                 out[atom] = p.prob(atom.args[1])
                 continue
+            if pred == "holding":
+                hand = p.objects.get(AGENT_HAND.get(atom.args[0], ""))
+                if hand is not None and hand.grasp is not None:  # what the hand's crop shows (grasp.py)
+                    from vexm_bt.vision.grasp import holding_probability
+
+                    item = p.objects.get(atom.args[1])
+                    out[atom] = hand.prob * holding_probability(hand.grasp, atom.args[1], item.box if item else None,
+                                                                item.prob if item else 0.0, hand.box)
+                    continue
             if pred == "free":
                 hand = p.objects.get(atom.args[1])
                 out[atom] = 0.0 if hand is None or hand.holding is None or AGENT_HAND.get(atom.args[0]) != atom.args[1] \

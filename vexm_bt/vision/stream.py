@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from vexm_bt.atoms import Atom
-from vexm_bt.vision import model_files
+from vexm_bt.vision import grasp, model_files
 from vexm_bt.vision.detect import Detectors, FrameDetections
 from vexm_bt.vision.geometry import CameraPose
 from vexm_bt.vision.perception import Perception, perceive
@@ -51,6 +51,7 @@ class VisualStream:
         folder = Path(models_dir or model_files.MODELS_DIR)
         self.detectors = Detectors(folder, threads=threads)
         self.segmenter = Segmenter.load(folder / DPM_FILE)
+        self.grasp = grasp.load(folder)  # None: the hands model's holding share says whether the hand holds
         # the relation model is trained on this stream's perceptions, so training builds the stream without it
         self.relations = RelationModel.load(folder / RELATIONS_FILE) if with_relations else None
         self.buffer = buffer
@@ -81,7 +82,7 @@ class VisualStream:
         if not self.frames:
             raise RuntimeError("the stream has no frame: push one first")
         dets, rgbs, depths = zip(*self.frames)
-        return perceive(dets, rgbs, depths, self.pose, self.segmenter)
+        return perceive(dets, rgbs, depths, self.pose, self.segmenter, self.grasp)
 
     def open_channel(self, u: Iterable[Atom]) -> Channel:
         """V for the atoms ``u`` from the frames in the buffer."""

@@ -1,0 +1,121 @@
+"""The grasp classifier (vexm_bt/vision/grasp.py): its crop, its training data, its file, and how the
+stream reads Holding and Free from it."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from tests.test_vision_units import cup_on_table_perception, relation_model
+from vexm_bt.atoms import Atom
+from vexm_bt.errors import ModelFileError
+from vexm_bt.vision import grasp
+from vexm_bt.vision.perception import PerceivedObject
+
+
+def test_crop_is_square_widened_and_black_outside_the_image():
+    rgb = np.full((240, 320, 3), 200, np.uint8)
+    rgb[100:140, 150:170] = (255, 0, 0)  # the hand's box, red
+    c = grasp.crop(rgb, (150, 100, 170, 140))
+    assert c.shape == (3, grasp.SIZE, grasp.SIZE) and c.dtype == np.float32
+    mid = grasp.SIZE // 2
+    assert c[0, mid, mid] == pytest.approx(1.0) and c[1, mid, mid] == pytest.approx(0.0)
+    # widened on every side: the grey around the box is in the crop too
+    assert c[1, mid, 1] == pytest.approx(200 / 255, abs=0.01) and c[1, 1, mid] == pytest.approx(200 / 255, abs=0.01)
+    edge = grasp.crop(rgb, (300, 220, 320, 240))  # a hand at the frame's corner
+    assert edge[:, -1, -1].max() == 0.0  # beyond the image: black
+    moved = grasp.crop(rgb, (150, 100, 170, 140), jitter=np.array([0.3, 0.0, 0.0]))
+    assert not np.allclose(moved, c)
+
+
+def _dataset(folder, views):
+    """A dataset folder in the format vexm sim dataset writes: views = [(box or None, held item or None)]."""
+    (folder / "rgb").mkdir(parents=True)
+    images, annotations, relations = [], [], []
+    for k, (box, held) in enumerate(views):
+        cv2.imwrite(str(folder / "rgb" / f"{k:06d}.png"), np.full((240, 320, 3), 40 * k % 255, np.uint8))
+        images.append({"id": k, "file_name": f"rgb/{k:06d}.png", "width": 320, "height": 240})
+        if box is not None:
+            cls = 16 if held else 15
+            annotations.append({"id": k, "image_id": k, "category_id": cls, "bbox": [box[0], box[1], box[2] - box[0], box[3] - box[1]]})
+        atoms = [{"atom": f"(holding robot {held})", "predicate": "holding", "args": ["robot", held], "visible": True}] if held else []
+        relations.append({"image_id": k, "atoms": atoms})
+    categories = [{"id": 15, "name": "robothand_empty"}, {"id": 16, "name": "robothand_holding"}, {"id": 3, "name": "hammer"}]
+    (folder / "annotations.json").write_text(json.dumps({"images": images, "annotations": annotations, "categories": categories,
+                                                         "relations": relations}))
+    return folder
+
+
+def test_hand_views_label_from_the_atoms_and_skip_views_without_the_hand(tmp_path):
+    folder = _dataset(tmp_path / "ds", [((10, 10, 40, 50), None), ((100, 80, 140, 130), "hammer"), (None, None)])
+    views = grasp.hand_views([folder])
+    assert [(box, grasp.CLASSES[label]) for _, box, label in views] == [((10, 10, 40, 50), "empty"), ((100, 80, 140, 130), "hammer")]
+    assert views[0][0].shape == (240, 320, 3)
+
+
+def test_train_save_load_and_classify(tmp_path):
+    folder = _dataset(tmp_path / "ds", [((10, 10, 40, 50), None), ((100, 80, 140, 130), "hammer")] * 4)
+    out = tmp_path / "models"
+    out.mkdir()
+    manifest = grasp.train_grasp([folder], [], out, epochs=1, seed=0, command="vexm train grasp --data ds")
+    assert manifest["sha256"] and manifest["train_views"] == 8 and manifest["metrics"]["train"]["n"] == 8
+    classifier = grasp.load(out)
+    p = classifier.of_box([np.zeros((240, 320, 3), np.uint8)] * 2, (10, 10, 40, 50))
+    assert set(p) == set(grasp.CLASSES) and sum(p.values()) == pytest.approx(1.0, abs=1e-5)
+
+
+def test_load_absent_is_none_and_bad_files_are_one_error(tmp_path):
+    assert grasp.load(tmp_path) is None
+    folder = _dataset(tmp_path / "ds", [((10, 10, 40, 50), None), ((100, 80, 140, 130), "hammer")])
+    out = tmp_path / "models"
+    out.mkdir()
+    grasp.train_grasp([folder], [], out, epochs=1, seed=0, command="vexm train grasp")
+    weights, manifest = out / grasp.FILE, out / grasp.FILE.replace(".pt", ".manifest.json")
+    good = manifest.read_text()
+    manifest.write_text(good.replace('"size": 48', '"size": 64'))
+    with pytest.raises(ModelFileError, match="crop size"):
+        grasp.load(out)
+    manifest.write_text(good)
+    data = weights.read_bytes()
+    weights.write_bytes(data[:100])
+    with pytest.raises(ModelFileError, match="checksum") as exc:
+        grasp.load(out)
+    assert exc.value.fix.startswith("retrain it with: vexm train grasp")
+    weights.write_bytes(data[:100])  # truncated, and the manifest made to agree: still one clear error
+    from vexm_bt.vision.model_files import sha256
+
+    manifest.write_text(json.dumps(json.loads(good) | {"sha256": sha256(weights)}))
+    with pytest.raises(ModelFileError, match="unreadable grasp classifier"):
+        grasp.load(out)
+
+
+def test_holding_and_free_read_the_hands_crop_where_there_is_one():
+    p = cup_on_table_perception()
+    cup = p.objects["cup"]
+    contents = {c: 0.0 for c in grasp.CLASSES} | {"cup": 0.8, "empty": 0.2}
+    p.objects["robothand"] = PerceivedObject("robothand", 0.9, (140.0, 90.0, 180.0, 140.0), cup.segment, cup.geometry,
+                                             holding=0.8, grasp=contents)
+    model = relation_model(0.8)  # no network for holding: without the crop it would read 0
+    holding, free = Atom("holding", ("robot", "cup")), Atom("free", ("robot", "robothand"))
+    out = model.probabilities([holding, free, Atom("holding", ("robot", "hammer"))], p)
+    assert out[holding] == pytest.approx(0.9 * 0.8)
+    assert out[free] == pytest.approx(0.9 * 0.2)
+    assert out[Atom("holding", ("robot", "hammer"))] == 0.0
+    p.objects["robothand"].grasp = None
+    assert model.probabilities([holding], p)[holding] == 0.0  # the relation network's answer (none here)
+
+
+def test_which_item_is_held_takes_the_detector_where_it_finds_the_item_at_the_hand():
+    hand = (100.0, 100.0, 140.0, 140.0)
+    misnamed = {c: 0.0 for c in grasp.CLASSES} | {"empty": 0.1, "spanner": 0.8, "spraybottle": 0.1}
+    # the crop is sure the hand holds something, and calls it a spanner; the detector sees the bottle at the hand
+    at_hand = grasp.holding_probability(misnamed, "spraybottle", (110.0, 130.0, 140.0, 190.0), 0.85, hand)
+    assert at_hand == pytest.approx(0.9 * 0.85)
+    far = grasp.holding_probability(misnamed, "spraybottle", (250.0, 10.0, 280.0, 60.0), 0.85, hand)
+    assert far == pytest.approx(0.1)  # the crop alone: 0.9 * 0.1 / 0.9
+    empty = {c: 0.0 for c in grasp.CLASSES} | {"empty": 1.0}
+    assert grasp.holding_probability(empty, "spraybottle", (110.0, 130.0, 140.0, 190.0), 0.99, hand) == 0.0  # a slip: nothing held
+    assert grasp.at_hand((0, 0, 10, 10), hand) is False and grasp.at_hand((110, 110, 120, 120), hand) is True
