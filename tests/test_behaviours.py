@@ -344,6 +344,26 @@ def test_step_that_fails_after_every_successful_recovery_stops_at_the_budget(ses
     assert last["reason"] == f"retry budget of 3 spent on {node.step_name(k)} (it failed again after each repair)"
 
 
+@pytest.mark.parametrize("perceives_all", [True, False])
+def test_repair_keeps_what_a_camera_left_out_and_drops_what_ground_truth_left_out(session, perceives_all):
+    """A camera reports what is in view: an atom it says nothing of is unknown, and the belief keeps it (a vision
+    repair used to forget the hand was free whenever the hand was out of view, and found no plan). Ground truth
+    reports every atom that holds: one it leaves out is false."""
+    world = DoubleWorld(session)
+    world.perceives_all = perceives_all
+    world.perceive_about = lambda names: {}  # nothing about them in view
+    rt = runtime_for(session, world)
+    plan = open_toolbox_plan(session)
+    node = PlanNode(plan)
+    setup_tree(node, rt)
+    free = Atom("free", ("robot", "robothand"))
+    assert free in rt.belief
+    repair = Replan("post open", node, len(plan.steps) - 1, (lit("(closeto robot toolbox)"),), None)
+    repair.setup(runtime=rt)
+    repair.tick_once()
+    assert (free in rt.belief) is not perceives_all
+
+
 def test_repair_counter_resets_when_an_action_succeeds(session):
     plan = open_toolbox_plan(session)
     world = DoubleWorld(session, noop=lambda name, attempt: attempt == 1)  # every action fails once

@@ -15,18 +15,20 @@ from tests.test_lab_tasks import _check_log, _shared_session
 from tests.test_sim_tasks import _run
 from vexm_bt import trees
 
-# Measured with the committed models: the start and approach checks hold (the robot's place comes from
-# odometry and the map), but seven of eight runs stop at the first grasp's post-check, holding(robot, item)
-# read 0.30-0.47 with the item in the hand, and the eighth at the hand-over's closeto(robothand, hand)
-# (docs/vision.md, "What the committed models reach"). These tests say what must work; they are not run
-# while that holds (confirming the known failure costs CI minutes); take the mark off, and they run, once
-# it is fixed.
-pytestmark = pytest.mark.xfail(run=False, reason="the visual stream does not yet carry the lab tasks (issue 10: holding after the grasp)")
+# Measured with the committed models (docs/vision.md, "What the committed models reach"): of the eight runs
+# below, the put-aways of seeds 0 and 2 succeed; the others stop at a grasp's holding(robot, item) (a hammer
+# or a cup seen from above), at the screwdriver not found in the toolbox, or at the hand-over's
+# closeto(robothand, hand) (the person's hand found at 0.46 beside the gripper). The two tests below the
+# mark say what must work; they are not run while that holds (confirming the known failure costs CI
+# minutes); take the mark off, and they run, once it is fixed. The base_short case and the regression
+# test at the end run.
+KNOWN_MISS = pytest.mark.xfail(run=False, reason="the visual stream does not yet carry every lab task (issue 10: holding, the hand-over)")
 
 SEEDS = 4
 OBJECTS = {"bring_object": ("spraybottle", "screwdriver", "hammer", "cup"), "put_away": ("screwdriver", "hammer", "spanner")}
 
 
+@KNOWN_MISS
 @pytest.mark.parametrize("tree", ["bring_object", "put_away"])
 def test_both_task_classes_with_vision_checks(tree, tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(trees, "PlanningSession", _shared_session)
@@ -68,12 +70,12 @@ def _detected_from_its_atoms(folder: Path) -> None:
 
 
 FAULT_CASES = [
-    ("grasp_slip", "bring_object", "spraybottle"),
-    ("base_short", "put_away", "screwdriver"),
+    pytest.param("grasp_slip", "bring_object", "spraybottle", marks=KNOWN_MISS, id="grasp_slip-bring_object-spraybottle"),
+    pytest.param("base_short", "put_away", "screwdriver", id="base_short-put_away-screwdriver"),
 ]
 
 
-@pytest.mark.parametrize(("kind", "tree", "obj"), FAULT_CASES, ids=[f"{k}-{t}-{o}" for k, t, o in FAULT_CASES])
+@pytest.mark.parametrize(("kind", "tree", "obj"), FAULT_CASES)
 def test_each_fault_kind_is_detected_from_pixels(kind, tree, obj, tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(trees, "PlanningSession", _shared_session)
     injected = 0
@@ -86,3 +88,16 @@ def test_each_fault_kind_is_detected_from_pixels(kind, tree, obj, tmp_path, caps
         _detected_from_its_atoms(folder)
         injected += summary["faults_injected"]
     assert injected >= 1, f"{kind} never fired in 2 seeds at 0.5"
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_put_away_from_the_table_with_vision_checks(seed, tmp_path, capsys, monkeypatch):
+    """A regression guard: the put-aways that succeed with every check answered from pixels (the place from
+    odometry and the map) must keep succeeding, with no false alarm (faults off)."""
+    monkeypatch.setattr(trees, "PlanningSession", _shared_session)
+    obj = OBJECTS["put_away"][seed % len(OBJECTS["put_away"])]
+    code, summary = _run("put_away", {"object": obj, "source": "table"}, seed, "", tmp_path, capsys, checks="vision")
+    assert code == 0 and summary["success"], summary["status"]
+    assert summary["false_alarms"] == 0 == len(_failing_checks(tmp_path))
+    checks = [e for e in _events(tmp_path) if e["event"] == "check"]
+    assert any("(inside " + obj + " toolbox)" in c["atoms"] for c in checks)  # the dispose's post-check was read

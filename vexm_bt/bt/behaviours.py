@@ -255,8 +255,10 @@ class Replan(RuntimeBehaviour):
         seen.update(zip(atoms, rt.world.sense(atoms)))
         sensed = rt.session.language.is_sensed
         before = set(rt.belief)
+        left_out = 0.0 if rt.world.perceives_all else None  # see World.perceives_all
         for atom in list(rt.belief):
-            if sensed(atom.predicate) and any(n in atom.args for n in names) and seen.get(atom, 0.0) < rt.budgets.threshold:
+            p = seen.get(atom, left_out)
+            if sensed(atom.predicate) and any(n in atom.args for n in names) and p is not None and p < rt.budgets.threshold:
                 rt.belief.discard(atom)
         rt.belief.update(a for a, p in seen.items() if p >= rt.budgets.threshold)
         return [f"+{a}" for a in sorted(rt.belief - before)] + [f"-{a}" for a in sorted(before - rt.belief)]

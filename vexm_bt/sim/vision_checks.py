@@ -225,7 +225,10 @@ class VisionChecks:
         perception = self.stream.perceive()
         atoms = candidate_atoms(names, perception.objects)
         out = self.stream.relations.probabilities(atoms, perception)
-        # where the robot stands is known in view or not: its place relative to every mapped landmark named
-        mine = [Atom(pred, ("robot", n)) for n in names for pred in place.PLACE_PREDICATES]
+        # where the robot stands is known in view or not: its place relative to every mapped landmark named, and
+        # to all of them and the floor when the robot itself is asked about (a repair then believes "on the floor"
+        # where it is close to nothing, as the ground truth says, and can plan an approach from there)
+        around = [*self.footprints, "floor"] if "robot" in names else names
+        mine = [Atom(pred, ("robot", n)) for n in around for pred in place.PLACE_PREDICATES]
         out.update(self._place_values([a for a in mine if place.answers(a, self.footprints)], out))
         return out

@@ -86,6 +86,11 @@ class World(abc.ABC):
     def search(self, target: str, budget: int) -> SearchHandle:
         """Start looking for ``target``; poll the handle once per tick."""
 
+    # Whether perceive_about reports every atom about the objects that holds (ground truth, the symbolic world):
+    # then an atom it leaves out is false. A camera reports only what is in view, with probabilities; an atom
+    # it leaves out is unknown, and a repair keeps what the belief said of it.
+    perceives_all = True
+
     def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
         """Every sensed atom the robot can see about these objects (used by repair)."""
         return {}

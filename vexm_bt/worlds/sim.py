@@ -70,6 +70,7 @@ class SimWorld(World):
 
             self.vision = VisionChecks(self.lab, vision)
         self._initial = self.truth.state()
+        self.perceives_all = self.vision is None  # the stream reports what is in view: the rest is unknown
         # called with the atoms of each check or search look before it is answered (the task-view dataset records there)
         self.look_observers: list[Callable[[Sequence[Atom]], None]] = []
 
