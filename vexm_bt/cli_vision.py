@@ -16,6 +16,14 @@ EVAL_COMMANDS = ("detector", "relations")
 EXIT_OK = 0
 
 
+def _add_job_options(q) -> None:
+    """The options every torch training job takes: its seed, its threads, where it writes, and its progress."""
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--threads", type=int, default=1, help="torch threads: the cores free for this job (default 1)")
+    q.add_argument("--out", default="models", help="folder of the weights and manifests")
+    q.add_argument("--no-progress", action="store_true", help="no progress output (the default when not on a terminal)")
+
+
 def add_train_parsers(train) -> None:
     for name, what in (("detector", "the objects detector (backbone and heads) from scratch"),
                        ("hands", "the hands detector's heads on the objects detector's frozen backbone")):
@@ -30,10 +38,7 @@ def add_train_parsers(train) -> None:
         if name == "detector":
             q.add_argument("--init", default=None, metavar="DIR",
                            help="start from the detectors in this models folder (fine-tuning on new data); default: from scratch")
-        q.add_argument("--seed", type=int, default=0)
-        q.add_argument("--threads", type=int, default=1, help="torch threads: the cores free for this job (default 1)")
-        q.add_argument("--out", default="models", help="folder of the weights and manifests")
-        q.add_argument("--no-progress", action="store_true", help="no progress bar (the default when not on a terminal)")
+        _add_job_options(q)
     q = train.add_parser("dpm", help="fit the per-class Dirichlet process mixtures of the segmentation (eq. 2)")
     q.add_argument("--data", required=True, metavar="DIR", help="a dataset written by vexm sim dataset")
     q.add_argument("--boxes-per-class", type=int, default=100)
@@ -46,10 +51,7 @@ def add_train_parsers(train) -> None:
     q.add_argument("--epochs", type=int, default=30)
     q.add_argument("--boxes-from", default=None, metavar="DIR",
                    help="a models folder: its detectors' boxes of the hand are cropped too (as the stream will crop them)")
-    q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--threads", type=int, default=1, help="torch threads: the cores free for this job (default 1)")
-    q.add_argument("--out", default="models", help="folder of the weights and manifests")
-    q.add_argument("--no-progress", action="store_true", help="no progress lines (the default when not on a terminal)")
+    _add_job_options(q)
     q = train.add_parser("relations", help="train the relation model (networks and ARD-NMF priors) on perceived scenes")
     q.add_argument("--scenes", default=None, metavar="A:B", help="scene seeds (default: 400 from the reserved training range)")
     q.add_argument("--task-views", type=int, default=0, metavar="N",
