@@ -88,7 +88,7 @@ def test_load_absent_is_none_and_bad_files_are_one_error(tmp_path):
     from vexm_bt.vision.model_files import sha256
 
     manifest.write_text(json.dumps(json.loads(good) | {"sha256": sha256(weights)}))
-    with pytest.raises(ModelFileError, match="unreadable grasp classifier"):
+    with pytest.raises(ModelFileError, match="not a readable weights file"):
         grasp.load(out)
 
 

@@ -231,7 +231,7 @@ class Replan(RuntimeBehaviour):
         owner.step_repairs[step] = owner.step_repairs.get(step, 0) + 1
         changed = self._write_perception()
         try:
-            owner.request_replan(reason=f"{self.phase_word()} of {owner.step_name(self.index)} failed")
+            owner.request_replan(reason=f"{self.phase_word()} of {step} failed")
         except PlanningError as exc:
             self.feedback_message = exc.message
             rt.log.event("repair", plan=owner.plan_id, step=step, ok=False, reason=exc.message)

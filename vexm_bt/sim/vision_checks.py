@@ -35,6 +35,8 @@ MAX_MAPS = 400  # per run: a long run with many failures still writes a bounded 
 
 AIM_TOLERANCE = 0.05  # rad: a head this close to the focus already looks at it
 INNER_MARGIN = 0.03  # m around a container's inside: depth noise and the item's points on the rim
+
+
 def share_in_box(points: np.ndarray, pose: tuple[float, float, float], rect, z0: float, z1: float,
                  margin: float = INNER_MARGIN) -> float:
     """The share of points (N, 3) in the base frame at ``pose`` (x, y, yaw in the world) that lie in the world box
@@ -230,5 +232,5 @@ class VisionChecks:
         # where it is close to nothing, as the ground truth says, and can plan an approach from there)
         around = [*self.footprints, "floor"] if "robot" in names else names
         mine = [Atom(pred, ("robot", n)) for n in around for pred in place.PLACE_PREDICATES]
-        out.update(self._place_values([a for a in mine if place.answers(a, self.footprints)], out))
+        out.update(self._place_values(mine, out))  # it keeps the atoms place answers (mapped landmarks, the floor)
         return out

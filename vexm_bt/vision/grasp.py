@@ -42,7 +42,6 @@ def crop(rgb: np.ndarray, box: Sequence[float], jitter: np.ndarray | None = None
     if jitter is not None:
         cx, cy, side = cx + jitter[0] * side, cy + jitter[1] * side, side * (1 + jitter[2])
     side = max(side, 8.0)
-    h, w = rgb.shape[:2]
     # an affine warp pads what falls outside the image with black, like a hand at the frame's edge
     scale = SIZE / side
     m = np.array([[scale, 0, SIZE / 2 - cx * scale], [0, scale, SIZE / 2 - cy * scale]], dtype=np.float64)
@@ -117,24 +116,13 @@ class GraspClassifier:
 
 def load(models_dir: Path) -> GraspClassifier | None:
     """The classifier in ``models_dir``, or None where there is none (the hands model's holding share is used)."""
-    import torch
+    from vexm_bt.vision.model_files import read_weights
 
     path = Path(models_dir) / FILE
     if not path.is_file():
         return None
     fix = f"retrain it with: {REBUILD}"
-    manifest_path = path.with_name(FILE.replace(".pt", ".manifest.json"))
-    from vexm_bt.vision.model_files import sha256
-
-    try:
-        manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
-        if not isinstance(manifest, dict) or manifest.get("sha256") != sha256(path):
-            raise ModelFileError("does not match the checksum in its manifest (damaged or replaced)", source=str(path), fix=fix)
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise ModelFileError("has no manifest beside it", source=str(path), fix=fix) from None
-    except (OSError, ValueError, RuntimeError, EOFError, UnicodeDecodeError) as exc:  # JSONDecodeError is a ValueError
-        raise ModelFileError(f"unreadable grasp classifier ({type(exc).__name__})", source=str(path), fix=fix) from None
+    state, manifest = read_weights(path, fix)
     if tuple(manifest.get("classes", ())) != CLASSES or manifest.get("size") != SIZE:
         raise ModelFileError("was trained for other classes or another crop size", source=str(path), fix=fix)
     net = build_net()
@@ -151,11 +139,10 @@ def load(models_dir: Path) -> GraspClassifier | None:
 def hand_views(folders: Iterable[Path], detectors=None) -> list[tuple[np.ndarray, tuple[float, float, float, float], int]]:
     """(rgb, the robot hand's box, class index) for every view of the folders that shows the robot's hand: its
     true box, and with ``detectors`` also the box they find for it (IoU >= 0.3), the box the stream will crop."""
-    from vexm_bt.vision.detection_eval import iou_matrix
-
     import cv2
 
     from vexm_bt.vision.detection_data import _read_annotations
+    from vexm_bt.vision.detection_eval import iou_matrix
 
     out = []
     for folder in map(Path, folders):
@@ -204,10 +191,9 @@ def _batch(views, idx, rng: np.random.Generator | None):
         jitter = None
         if rng is not None:
             jitter = rng.uniform([-0.08, -0.08, -0.15], [0.08, 0.08, 0.2])
-            rgb = rgb[:, ::-1] if rng.random() < 0.5 else rgb
-            if rgb is not views[k][0]:
+            if rng.random() < 0.5:  # mirrored, the box with it
                 w = rgb.shape[1]
-                box = (w - box[2], box[1], w - box[0], box[3])
+                rgb, box = rgb[:, ::-1], (w - box[2], box[1], w - box[0], box[3])
         c = crop(rgb, box, jitter)
         if rng is not None:
             c = np.clip(c * rng.uniform(0.8, 1.2) + rng.uniform(-0.06, 0.06, size=(3, 1, 1)), 0, 1).astype(np.float32)

@@ -51,6 +51,13 @@ def _read(path: Path, kind: str) -> tuple[dict, dict]:
     fix = f"rebuild it with: {REBUILD[kind]}"
     if not path.is_file():
         raise ModelFileError(f"{kind} detector weights not found", source=str(path), fix=fix)
+    return read_weights(path, fix)
+
+
+def read_weights(path: Path, fix: str) -> tuple[dict, dict]:
+    """A torch state_dict and the manifest beside it (``NAME.manifest.json``), the checksum checked first:
+    a ModelFileError naming the file and ``fix`` for a missing manifest, a damaged file or one that is not
+    tensors (loaded with ``weights_only``: no pickled code)."""
     manifest_path = path.with_name(path.name.replace(".pt", ".manifest.json"))
     try:
         manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
@@ -58,6 +65,8 @@ def _read(path: Path, kind: str) -> tuple[dict, dict]:
         raise ModelFileError("the manifest beside the weights is missing", source=str(manifest_path), fix=fix) from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ModelFileError(f"unreadable manifest ({exc})", source=str(manifest_path), fix=fix) from None
+    if not isinstance(manifest, dict):
+        raise ModelFileError("unreadable manifest (not a JSON object)", source=str(manifest_path), fix=fix)
     if manifest.get("sha256") != sha256(path):
         raise ModelFileError("the weights do not match their manifest's checksum (corrupt or replaced)", source=str(path), fix=fix)
     try:

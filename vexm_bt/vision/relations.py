@@ -32,6 +32,7 @@ import numpy as np
 from vexm_bt.atoms import Atom
 from vexm_bt.errors import ModelFileError
 from vexm_bt.vision.geometry import pair_features, unary_features
+from vexm_bt.vision.grasp import holding_probability
 from vexm_bt.vision.mental_map import CLASSES
 from vexm_bt.vision.perception import Perception
 
@@ -183,8 +184,6 @@ class RelationModel:
             if pred == "holding":
                 hand = p.objects.get(AGENT_HAND.get(atom.args[0], ""))
                 if hand is not None and hand.grasp is not None:  # what the hand's crop shows (grasp.py)
-                    from vexm_bt.vision.grasp import holding_probability
-
                     item = p.objects.get(atom.args[1])
                     out[atom] = hand.prob * holding_probability(hand.grasp, atom.args[1], item.box if item else None,
                                                                 item.prob if item else 0.0, hand.box)
