@@ -190,6 +190,8 @@ class XtionRosbridge(Camera):
             why = self._lost_reason or "call connect() first"
             return (f"Xtion not connected to {self.url} ({why})", FIX), False
         now, stale = time.monotonic(), self.config.stale_after
+        # a topic that never gave a valid message is the cause to name first (a wrong encoding or topic), before
+        # another that has gone quiet since: by the time it is found out, the others may be stale too
         for key, feed in self.feeds.items():
             if feed.last is None:
                 if now - self._connected_at < stale:
@@ -199,6 +201,7 @@ class XtionRosbridge(Camera):
                             f"publish {_expects(self.config, key)} there, or correct {key}_topic / image_transport"), False
                 return (f"no message on {feed.name} in {stale} s since connect",
                         f"check `rostopic hz {feed.name}`; {START}"), False
+        for key, feed in self.feeds.items():
             if key != "info" and now - feed.last > stale:  # camera_info is only needed once
                 return (f"{feed.name} stalled: no new valid message for {now - feed.last:.1f} s "
                         f"(stale_after {stale} s){feed.refused()}",
