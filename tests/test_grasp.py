@@ -31,8 +31,9 @@ def test_crop_is_square_widened_and_black_outside_the_image():
     assert not np.allclose(moved, c)
 
 
-def _dataset(folder, views):
-    """A dataset folder in the format vexm sim dataset writes: views = [(box or None, held item or None)]."""
+def _dataset(folder, views, close=()):
+    """A dataset folder in the format vexm sim dataset writes: views = [(box or None, held item or None)]; the views
+    numbered in ``close`` have the person's hand at the gripper."""
     (folder / "rgb").mkdir(parents=True)
     images, annotations, relations = [], [], []
     for k, (box, held) in enumerate(views):
@@ -42,6 +43,8 @@ def _dataset(folder, views):
             cls = 16 if held else 15
             annotations.append({"id": k, "image_id": k, "category_id": cls, "bbox": [box[0], box[1], box[2] - box[0], box[3] - box[1]]})
         atoms = [{"atom": f"(holding robot {held})", "predicate": "holding", "args": ["robot", held], "visible": True}] if held else []
+        if k in close:
+            atoms.append({"atom": "(closeto robothand hand)", "predicate": "closeto", "args": ["robothand", "hand"], "visible": True})
         relations.append({"image_id": k, "atoms": atoms})
     categories = [{"id": 15, "name": "robothand_empty"}, {"id": 16, "name": "robothand_holding"}, {"id": 3, "name": "hammer"}]
     (folder / "annotations.json").write_text(json.dumps({"images": images, "annotations": annotations, "categories": categories,
@@ -50,21 +53,25 @@ def _dataset(folder, views):
 
 
 def test_hand_views_label_from_the_atoms_and_skip_views_without_the_hand(tmp_path):
-    folder = _dataset(tmp_path / "ds", [((10, 10, 40, 50), None), ((100, 80, 140, 130), "hammer"), (None, None)])
+    folder = _dataset(tmp_path / "ds", [((10, 10, 40, 50), None), ((100, 80, 140, 130), "hammer"), (None, None)], close={1})
     views = grasp.hand_views([folder])
-    assert [(box, grasp.CLASSES[label]) for _, box, label in views] == [((10, 10, 40, 50), "empty"), ((100, 80, 140, 130), "hammer")]
+    assert [(box, grasp.CLASSES[label], near, holds) for _, box, label, near, holds in views] == [
+        ((10, 10, 40, 50), "empty", 0, 0), ((100, 80, 140, 130), "hammer", 1, 0)]
     assert views[0][0].shape == (240, 320, 3)
 
 
 def test_train_save_load_and_classify(tmp_path):
-    folder = _dataset(tmp_path / "ds", [((10, 10, 40, 50), None), ((100, 80, 140, 130), "hammer")] * 4)
+    folder = _dataset(tmp_path / "ds", [((10, 10, 40, 50), None), ((100, 80, 140, 130), "hammer")] * 4, close={1, 3})
     out = tmp_path / "models"
     out.mkdir()
-    manifest = grasp.train_grasp([folder], [], out, epochs=1, seed=0, command="vexm train grasp --data ds")
+    manifest = grasp.train_grasp([folder], [folder], out, epochs=1, seed=0, command="vexm train grasp --data ds")
     assert manifest["sha256"] and manifest["train_views"] == 8 and manifest["metrics"]["train"]["n"] == 8
+    assert manifest["train_views_hand_close"] == 2 and manifest["outputs"] == list(grasp.OUTPUTS)
+    assert manifest["metrics"]["val"]["hand_close"] | {"tpr": None, "tnr": None} == {"n_close": 2, "n_apart": 6, "tpr": None, "tnr": None}
     classifier = grasp.load(out)
     p = classifier.of_box([np.zeros((240, 320, 3), np.uint8)] * 2, (10, 10, 40, 50))
-    assert set(p) == set(grasp.CLASSES) and sum(p.values()) == pytest.approx(1.0, abs=1e-5)
+    assert set(p) == {*grasp.CLASSES, grasp.CLOSE, grasp.HOLDS}
+    assert sum(p[c] for c in grasp.CLASSES) == pytest.approx(1.0, abs=1e-5) and 0.0 < p[grasp.CLOSE] < 1.0 and 0.0 < p[grasp.HOLDS] < 1.0
 
 
 def test_load_absent_is_none_and_bad_files_are_one_error(tmp_path):
@@ -77,6 +84,9 @@ def test_load_absent_is_none_and_bad_files_are_one_error(tmp_path):
     good = manifest.read_text()
     manifest.write_text(good.replace('"size": 48', '"size": 64'))
     with pytest.raises(ModelFileError, match="crop size"):
+        grasp.load(out)
+    manifest.write_text(json.dumps({k: v for k, v in json.loads(good).items() if k != "outputs"}))  # an older model
+    with pytest.raises(ModelFileError, match="hand-over output"):
         grasp.load(out)
     manifest.write_text(good)
     data = weights.read_bytes()
@@ -108,6 +118,20 @@ def test_holding_and_free_read_the_hands_crop_where_there_is_one():
     assert model.probabilities([holding], p)[holding] == 0.0  # the relation network's answer (none here)
 
 
+def test_the_hands_closeness_reads_the_crop_where_there_is_one():
+    p = cup_on_table_perception()
+    cup = p.objects["cup"]
+    contents = {c: 0.0 for c in grasp.CLASSES} | {"cup": 0.9, "empty": 0.1, grasp.CLOSE: 0.7}
+    p.objects["robothand"] = PerceivedObject("robothand", 0.8, (140.0, 90.0, 180.0, 140.0), cup.segment, cup.geometry,
+                                             holding=0.9, grasp=contents)
+    close = Atom("closeto", ("robothand", "hand"))
+    model = relation_model(0.8)
+    # no person's hand detected at all: the crop around the robot's own hand still shows it
+    assert model.probabilities([close], p)[close] == pytest.approx(0.8 * 0.7)
+    p.objects["robothand"].grasp = contents | {grasp.CLOSE: 0.05}
+    assert model.probabilities([close], p)[close] == pytest.approx(0.8 * 0.05)  # the person withdrew their hand
+
+
 def test_which_item_is_held_takes_the_detector_where_it_finds_the_item_at_the_hand():
     hand = (100.0, 100.0, 140.0, 140.0)
     misnamed = {c: 0.0 for c in grasp.CLASSES} | {"empty": 0.1, "spanner": 0.8, "spraybottle": 0.1}
@@ -119,3 +143,27 @@ def test_which_item_is_held_takes_the_detector_where_it_finds_the_item_at_the_ha
     empty = {c: 0.0 for c in grasp.CLASSES} | {"empty": 1.0}
     assert grasp.holding_probability(empty, "spraybottle", (110.0, 130.0, 140.0, 190.0), 0.99, hand) == 0.0  # a slip: nothing held
     assert grasp.at_hand((0, 0, 10, 10), hand) is False and grasp.at_hand((110, 110, 120, 120), hand) is True
+
+
+def test_the_persons_hand_at_the_gripper_reads_the_crop():
+    p = cup_on_table_perception()
+    cup = p.objects["cup"]
+    crop = {c: 0.0 for c in grasp.CLASSES} | {"empty": 0.9, grasp.CLOSE: 0.9, grasp.HOLDS: 0.8}
+    p.objects["robothand"] = PerceivedObject("robothand", 1.0, (140.0, 90.0, 180.0, 140.0), cup.segment, cup.geometry,
+                                             holding=0.1, grasp=crop)
+    model = relation_model(0.8)
+    free, holds_cup = Atom("free", ("person", "hand")), Atom("holding", ("person", "cup"))
+    holds_hammer = Atom("holding", ("person", "hammer"))
+    out = model.probabilities([free, holds_cup, holds_hammer], p)
+    # the robot's hand is empty (0.9) and the person's holds something (0.8): the item passed over
+    assert out[free] == pytest.approx(0.9 * (1 - 0.8 * 0.9))
+    assert out[holds_cup] == pytest.approx(0.9 * 0.8 * 0.9 * 0.9)  # the cup's box lies at the hand; its p is 0.9
+    assert out[holds_hammer] == 0.0  # not seen
+    # before a hand-over the item is still in the robot's hand: the person's hand is free, whatever P(holds) says
+    still = crop | {"empty": 0.05, "cup": 0.95}
+    p.objects["robothand"].grasp = still
+    out = model.probabilities([free, holds_cup], p)
+    assert out[free] == pytest.approx(0.9 * (1 - 0.8 * 0.05)) and out[holds_cup] < 0.1
+    p.objects["robothand"].grasp = crop | {grasp.CLOSE: 0.2}  # the person's hand is not at the gripper: the crop says nothing
+    out = model.probabilities([free], p)
+    assert out[free] == 0.0  # no person's hand detected, and the hands model has nothing to say

@@ -16,13 +16,13 @@ from tests.test_sim_tasks import _run
 from vexm_bt import trees
 
 # Measured with the committed models (docs/vision.md, "What the committed models reach"): of the eight runs
-# below, the put-aways of seeds 0 and 2 succeed; the others stop at a grasp's holding(robot, item) (a hammer
-# or a cup seen from above), at the screwdriver not found in the toolbox, or at the hand-over's
-# closeto(robothand, hand) (the person's hand found at 0.46 beside the gripper). The two tests below the
+# below, the put-aways of seeds 0 and 2 and the bring of seed 0 succeed; the others stop at a grasp's
+# holding(robot, item) (a hammer or a cup seen from above, which the hand's crop misnames), at the
+# hand-over's holding(robot, screwdriver) with the arm raised, or at the screwdriver not found in the toolbox. The two tests below the
 # mark say what must work; they are not run while that holds (confirming the known failure costs CI
 # minutes); take the mark off, and they run, once it is fixed. The base_short case and the regression
 # test at the end run.
-KNOWN_MISS = pytest.mark.xfail(run=False, reason="the visual stream does not yet carry every lab task (issue 10: holding, the hand-over)")
+KNOWN_MISS = pytest.mark.xfail(run=False, reason="the visual stream does not yet carry every lab task (issue 10: holding a hammer or cup)")
 
 SEEDS = 4
 OBJECTS = {"bring_object": ("spraybottle", "screwdriver", "hammer", "cup"), "put_away": ("screwdriver", "hammer", "spanner")}
@@ -90,14 +90,17 @@ def test_each_fault_kind_is_detected_from_pixels(kind, tree, obj, tmp_path, caps
     assert injected >= 1, f"{kind} never fired in 2 seeds at 0.5"
 
 
-@pytest.mark.parametrize("seed", [0, 2])
-def test_put_away_from_the_table_with_vision_checks(seed, tmp_path, capsys, monkeypatch):
-    """A regression guard: the put-aways that succeed with every check answered from pixels (the place from
-    odometry and the map) must keep succeeding, with no false alarm (faults off)."""
+@pytest.mark.parametrize(("tree", "obj", "seed"), [("put_away", "screwdriver", 0), ("put_away", "spanner", 2),
+                                                   ("bring_object", "spraybottle", 0)])
+def test_the_tasks_that_succeed_with_vision_checks_keep_succeeding(tree, obj, seed, tmp_path, capsys, monkeypatch):
+    """A regression guard: the runs that succeed with every check answered from pixels (the place from odometry
+    and the map, the hand's crop for what it holds and for the person's hand at a hand-over) must keep
+    succeeding, with no false alarm (faults off)."""
     monkeypatch.setattr(trees, "PlanningSession", _shared_session)
-    obj = OBJECTS["put_away"][seed % len(OBJECTS["put_away"])]
-    code, summary = _run("put_away", {"object": obj, "source": "table"}, seed, "", tmp_path, capsys, checks="vision")
+    code, summary = _run(tree, {"object": obj, "source": "table"}, seed, "", tmp_path, capsys, checks="vision")
     assert code == 0 and summary["success"], summary["status"]
     assert summary["false_alarms"] == 0 == len(_failing_checks(tmp_path))
     checks = [e for e in _events(tmp_path) if e["event"] == "check"]
-    assert any("(inside " + obj + " toolbox)" in c["atoms"] for c in checks)  # the dispose's post-check was read
+    # the supply action's post-check was read: the item in the toolbox, or in the person's hand
+    read = "(inside " + obj + " toolbox)" if tree == "put_away" else "(holding person " + obj + ")"
+    assert any(read in c["atoms"] for c in checks)

@@ -615,3 +615,34 @@ def test_load_hands_checks_the_backbone(tmp_path, detector_parts):
     with pytest.raises(ModelFileError) as exc:
         model_files.load_hands(tmp_path, retrained)
     assert str(hands_path) in str(exc.value)
+
+
+def test_project_inverts_back_project():
+    pose = CameraPose(fx=280.0, fy=270.0, cx=160.0, cy=120.0, eye=np.array([0.1, 0.0, 1.2]),
+                      forward=np.array([math.cos(0.3), 0.0, -math.sin(0.3)]), up=np.array([math.sin(0.3), 0.0, math.cos(0.3)]))
+    us, vs, ds = np.array([10.0, 160.0, 300.5]), np.array([20.0, 119.5, 230.0]), np.array([0.9, 1.5, 3.0])
+    for point, u, v, d in zip(pose.back_project(us, vs, ds), us, vs, ds):
+        assert pose.project(point) == pytest.approx((u, v, d), abs=1e-6)
+    assert math.isnan(pose.project(pose.eye - pose.forward)[0])  # behind the camera: no pixel
+
+
+def test_the_robots_own_hand_is_certain_where_its_arm_puts_it():
+    from vexm_bt.vision import perception as perc
+
+    pose = pose_along_x()
+    grasp_point = np.array([1.0, 0.0, 1.0])  # on the optical axis: pixel (159.5, 119.5)
+    hand_box = (140.0, 100.0, 180.0, 140.0)
+
+    class Flat:  # a segmenter that keeps every pixel of the box at 1 m
+        def segment(self, cls, box, rgb, depth, sal):
+            x0, y0, x1, y1 = (int(v) for v in box)
+            us, vs = np.meshgrid(np.arange(x0, x1), np.arange(y0, y1))
+            return Segment(np.ones((y1 - y0, x1 - x0)), np.ones((y1 - y0, x1 - x0)), us.ravel(), vs.ravel(), np.ones(us.size))
+
+    frames = [frame([hand_box], ["robothand_empty"], [0.62])]
+    rgb, depth = np.zeros((240, 320, 3), np.uint8), np.ones((240, 320))
+    at_hand = perc.perceive(frames, [rgb], [depth], pose, Flat(), own_hand=grasp_point)
+    assert at_hand.objects["robothand"].prob == 1.0
+    elsewhere = perc.perceive(frames, [rgb], [depth], pose, Flat(), own_hand=np.array([1.0, 0.5, 1.0]))  # 150 px to the left
+    assert elsewhere.objects["robothand"].prob == pytest.approx(0.62, abs=0.05)
+    assert perc.perceive(frames, [rgb], [depth], pose, Flat()).objects["robothand"].prob == elsewhere.objects["robothand"].prob

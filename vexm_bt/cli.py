@@ -110,9 +110,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("eval", help="evaluate a learned model")
     ev = p.add_subparsers(dest="eval_command", required=True, parser_class=_Parser)
-    q = ev.add_parser("search", help="the search policy against random and scan on held-out layouts")
-    q.add_argument("--seeds", required=True, metavar="A:B", help="layout seeds A..B-1, one episode of each start kind on each")
+    q = ev.add_parser("search", help="the search policy against random and scan: held-out layouts, or fault-started searches in the lab")
+    q.add_argument("--seeds", required=True, metavar="A:B", help="layout (or lab) seeds A..B-1, one episode of each start kind on each")
     q.add_argument("--policy", default=None, metavar="PATH", help="weights (default models/search_policy.pt)")
+    q.add_argument("--world", default="layout", choices=["layout", "sim"],
+                   help="layout: the box-model environment the policy trains in; sim: the rendered pybullet lab")
+    q.add_argument("--checks", default=None, choices=["vision", "oracle"],
+                   help="in the lab, who answers each look: the visual stream (default) or the ground truth")
+    q.add_argument("--models", default=None, metavar="DIR", help="folder of the visual stream's models (default models/)")
+    q.add_argument("--search-steps", type=integer("--search-steps", 1, 10_000, 30), default=None, help="steps one lab search may take (default 30)")
+    q.add_argument("--methods", default=None, metavar="LIST", help="in the lab, which searches to run: policy,scan,random (default all)")
     q.add_argument("--json", action="store_true", help="print one JSON object on one line")
     cli_vision.add_eval_parsers(ev)
     cli_vision.add_bench_parser(sub)
@@ -345,6 +352,12 @@ def cmd_eval(args) -> int:
     from vexm_bt.search.evaluate import evaluate, format_table
 
     agent = SearchAgent.load(args.policy or DEFAULT_PATH)  # a bad file is a one-line ModelFileError before any episode
+    if args.world == "sim":
+        return _eval_search_lab(args, agent, lo, hi)
+    lab_only = [flag for flag, value in (("--checks", args.checks), ("--models", args.models), ("--search-steps", args.search_steps),
+                                         ("--methods", args.methods)) if value is not None]
+    if lab_only:
+        raise VexmError(f"{lab_only[0]} applies to searches in the lab only", fix="add --world sim, or drop it")
     result = evaluate(agent, hi - lo, lo)
     if args.json:
         out = {name: _eval_part(result[name]) for name in ("policy", "random", "scan")}
@@ -355,6 +368,31 @@ def cmd_eval(args) -> int:
         print(format_table(result))
         if result.get("steps_ratio_vs_scan") is not None:
             print(f"mean steps policy / scan: {result['steps_ratio_vs_scan']:.2f}")
+    return EXIT_OK
+
+
+def _eval_search_lab(args, agent, lo: int, hi: int) -> int:
+    from vexm_bt import lab_search_eval
+
+    methods = lab_search_eval.METHODS if args.methods is None else tuple(m.strip() for m in args.methods.split(","))
+    unknown = [m for m in methods if m not in lab_search_eval.METHODS] or ([] if methods else [""])
+    if unknown:
+        raise VexmError(f"--methods: unknown search {unknown[0]!r}", fix=f"a comma-separated list of {', '.join(lab_search_eval.METHODS)}")
+
+    def progress(row: dict) -> None:
+        if not args.json:
+            cells = " ".join(f"{m} {'found' if row[m]['found'] else 'missed'} in {row[m]['steps']}" for m in methods)
+            print(f"seed {row['seed']} {row['start']:13s} {row['target']:12s} shortest {row['shortest']}: {cells}", flush=True)
+
+    result = lab_search_eval.evaluate(range(lo, hi), agent, args.checks or "vision", args.search_steps or 30, args.models,
+                                      progress=progress, methods=methods)
+    if args.json:
+        out = {m: result[m] for m in methods}
+        out.update({k: result[k] for k in ("episodes", "methods", "world", "checks", "seeds", "max_steps", "mean_shortest",
+                                           "model_agreement", "steps_ratio_vs_scan")})
+        print(json.dumps(out))
+    else:
+        print(lab_search_eval.format_table(result))
     return EXIT_OK
 
 

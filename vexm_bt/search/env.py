@@ -38,6 +38,33 @@ class Motion:
     turn: float = math.radians(45)
 
 
+def apply_action(scene: Scene, pose: tuple[float, float, float], head: tuple[float, float], action: int,
+                 motion: Motion) -> tuple[tuple[float, float, float], tuple[float, float], bool]:
+    """The pose and head after one egocentric action, and whether anything moved (a limit or an obstacle stops it)."""
+    name = ACTIONS[action]
+    pan, tilt = head
+    m = motion
+    if name.startswith("look"):
+        dp = {"look-left": m.pan, "look-right": -m.pan}.get(name, 0.0)
+        dt = {"look-up": m.tilt, "look-down": -m.tilt}.get(name, 0.0)
+        new = clamp_head(pan + dp, tilt + dt)
+        return pose, new, abs(new[0] - pan) + abs(new[1] - tilt) > 1e-9
+    x, y, yaw = pose
+    if name.startswith("turn"):
+        new_yaw = wrap(yaw + (m.turn if name == "turn-left" else -m.turn))
+        if pose_free(scene, x, y, new_yaw):
+            return (x, y, new_yaw), head, True
+        return pose, head, False
+    sign = 1.0 if name == "move-forward" else -1.0
+    # drive as far as the bumpers allow: the whole step, or half, or a quarter of it
+    for frac in (1.0, 0.5, 0.25):
+        d = sign * m.move * frac
+        nx, ny = x + d * math.cos(yaw), y + d * math.sin(yaw)
+        if pose_free(scene, nx, ny, yaw):
+            return (nx, ny, yaw), head, True
+    return pose, head, False
+
+
 class SearchEnv(gym.Env):
     """Search the lab for one object; one step is one egocentric action."""
 
@@ -163,32 +190,8 @@ class SearchEnv(gym.Env):
 
     def _apply(self, action: int) -> bool:
         """Carry out one action; False when it could not move at all (a limit or an obstacle)."""
-        name = ACTIONS[action]
-        pan, tilt = self.head
-        m = self.motion
-        if name.startswith("look"):
-            dp = {"look-left": m.pan, "look-right": -m.pan}.get(name, 0.0)
-            dt = {"look-up": m.tilt, "look-down": -m.tilt}.get(name, 0.0)
-            new = clamp_head(pan + dp, tilt + dt)
-            moved = abs(new[0] - pan) + abs(new[1] - tilt) > 1e-9
-            self.head = new
-            return moved
-        x, y, yaw = self.pose
-        if name.startswith("turn"):
-            new_yaw = wrap(yaw + (m.turn if name == "turn-left" else -m.turn))
-            if pose_free(self.scene, x, y, new_yaw):
-                self.pose = (x, y, new_yaw)
-                return True
-            return False
-        sign = 1.0 if name == "move-forward" else -1.0
-        # drive as far as the bumpers allow: the whole step, or half, or a quarter of it
-        for frac in (1.0, 0.5, 0.25):
-            d = sign * m.move * frac
-            nx, ny = x + d * math.cos(yaw), y + d * math.sin(yaw)
-            if pose_free(self.scene, nx, ny, yaw):
-                self.pose = (nx, ny, yaw)
-                return True
-        return False
+        self.pose, self.head, moved = apply_action(self.scene, self.pose, self.head, action, self.motion)
+        return moved
 
     def _observe(self) -> bool:
         """Look, make the noisy detections and the map; whether the target is in it."""

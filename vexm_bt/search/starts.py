@@ -42,6 +42,9 @@ class Start:
     target: str
     pose: tuple[float, float, float]
     head: tuple[float, float]
+    # what the failure moved, for a world that replays the start: (item, x, y, yaw) of a fallen item
+    # (upright, its bottom on the floor), or ("person", x, y, facing) for the person; None when nothing moved
+    moved: tuple[str, float, float, float] | None = None
 
 
 def clamp_head(pan: float, tilt: float) -> tuple[float, float]:
@@ -111,7 +114,7 @@ def fell(scene: Scene, rng: np.random.Generator) -> Start | None:
         if not pose_free(scene, *moved) or rects_overlap(fp, robot_rect(*moved, 0.03)):
             return None
         pose, head = moved, (0.0, DEFAULT_TILT)
-    return Start("fell", scene, target, pose, head)
+    return Start("fell", scene, target, pose, head, (target, fx, fy, yaw))
 
 
 def _arrival_head(scene: Scene, prop_name: str) -> tuple[tuple[float, float, float], tuple[float, float]]:
@@ -185,7 +188,7 @@ def person_moved(scene: Scene, rng: np.random.Generator) -> Start | None:
         return None
     thing = scene.things["person"]
     thing.boxes, thing.rect = place_boxes(thing.local, px, py, yaw), rect
-    return Start("person_moved", scene, "person", pose, head)
+    return Start("person_moved", scene, "person", pose, head, ("person", px, py, facing))
 
 
 MAKERS: dict[str, Callable[[Scene, np.random.Generator], Start | None]] = {

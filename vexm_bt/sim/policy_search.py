@@ -185,11 +185,15 @@ class PolicySearch(SimSearch):
         self._goal: GoalHandle | None = None
 
     def _step(self) -> str:
-        obs = observation(self.lab, self.agent.config, self.target_cls, self.prev_action, self.map_source)
-        action, self.state = self.agent.act(obs, self.state)
+        action = self._choose()
         self._execute(ACTIONS[action])
         self.prev_action = action
         return ACTIONS[action]
+
+    def _choose(self) -> int:
+        obs = observation(self.lab, self.agent.config, self.target_cls, self.prev_action, self.map_source)
+        action, self.state = self.agent.act(obs, self.state)
+        return action
 
     def _execute(self, name: str) -> None:
         """Carry out one egocentric action on the drivers, to its end (a few driver slices at most)."""
@@ -237,3 +241,38 @@ class PolicySearch(SimSearch):
     def _cancel(self) -> None:
         if self._goal is not None:
             self._goal.cancel()
+
+
+class RandomSearch(PolicySearch):
+    """Uniformly random egocentric actions on the same drivers (the baseline of ``vexm eval search --world sim``)."""
+
+    policy = "random"
+
+    def __init__(self, lab, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]], seed: int,
+                 seen: Callable[[str], float] | None = None, motion: Motion | None = None):
+        super().__init__(lab, target, budget, perceive, _NoAgent(), seen, motion)
+        self.rng = np.random.default_rng(seed)
+
+    def _choose(self) -> int:
+        return int(self.rng.integers(len(ACTIONS)))
+
+
+class ReplaySearch(PolicySearch):
+    """A given list of actions, then nothing more (replays a path planned elsewhere, e.g. the box model's shortest)."""
+
+    policy = "replay"
+
+    def __init__(self, lab, target: str, actions: list[int], perceive: Callable[[list[str]], dict[Atom, float]],
+                 seen: Callable[[str], float] | None = None, motion: Motion | None = None):
+        super().__init__(lab, target, len(actions), perceive, _NoAgent(), seen, motion)
+        self.actions = list(actions)
+
+    def _choose(self) -> int:
+        return self.actions[self.steps]
+
+
+class _NoAgent:
+    """The agent slot of a search that chooses its own actions."""
+
+    def initial_state(self) -> None:
+        return None

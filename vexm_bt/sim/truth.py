@@ -24,7 +24,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from vexm_bt.atoms import Atom
-from vexm_bt.robot.place import CLOSE, FACING, FACING_RANGE  # the robot's place checks read the same thresholds
+from vexm_bt.robot.place import CLOSE, FACING, FACING_RANGE, FLOOR_REACH  # the robot's place checks read the same thresholds
 from vexm_bt.sim import props
 from vexm_bt.sim.geometry import wrap
 from vexm_bt.sim.render import CameraModel, RenderResult, render
@@ -33,7 +33,6 @@ from vexm_bt.sim.spatial import behind, left_of, under, view_of
 
 HANDS_CLOSE = 0.25  # m, robot grasp point to the person's hand
 ITEM_CLOSE = 0.3  # m, between the centres of two items
-FLOOR_REACH = 1.0  # m, an item on the floor this near makes the floor "close"
 REST_GAP = 0.03  # m, between an item's bottom and the surface it rests on
 
 SURFACES = ("table", "shelf", "chair", "floor")

@@ -23,9 +23,11 @@ import numpy as np
 
 from vexm_bt.atoms import Atom
 from vexm_bt.robot import place
+from vexm_bt.robot.map_reads import distance_to, rests_on, share_in_box
 from vexm_bt.sim.check_focus import LANDMARKS, focus_of, support_of
 from vexm_bt.sim.dataset import camera_in_base
 from vexm_bt.vision.geometry import CameraPose
+from vexm_bt.vision.grasp import at_hand
 from vexm_bt.vision.perception import mental_map
 from vexm_bt.vision.relations import candidate_atoms
 from vexm_bt.vision.stream import Channel, VisualStream, same_pose
@@ -34,21 +36,6 @@ MAX_MAPS = 400  # per run: a long run with many failures still writes a bounded 
 
 
 AIM_TOLERANCE = 0.05  # rad: a head this close to the focus already looks at it
-INNER_MARGIN = 0.03  # m around a container's inside: depth noise and the item's points on the rim
-
-
-def share_in_box(points: np.ndarray, pose: tuple[float, float, float], rect, z0: float, z1: float,
-                 margin: float = INNER_MARGIN) -> float:
-    """The share of points (N, 3) in the base frame at ``pose`` (x, y, yaw in the world) that lie in the world box
-    ``rect`` (a floor rectangle) x [z0, z1], grown by ``margin``."""
-    if len(points) == 0:
-        return 0.0
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    x, y = pose[0] + c * points[:, 0] - s * points[:, 1], pose[1] + s * points[:, 0] + c * points[:, 1]
-    in_rect = np.array([rect.contains(px, py, margin) for px, py in zip(x, y)])
-    return float(np.mean(in_rect & (points[:, 2] >= z0 - margin) & (points[:, 2] <= z1 + margin)))
-
-
 class VisionChecks:
     """The stream over a sim lab's camera."""
 
@@ -61,6 +48,10 @@ class VisionChecks:
         self.seen: dict[str, np.ndarray] = {}  # item -> world point where the stream last saw it (odometry + depth)
         # the robot's map of the lab: the fixed landmarks' footprints (the person moves: pixels find them)
         self.footprints = {n: prop.rect for n, prop in lab.scene.layout.props.items() if n not in ("person", "floor")}
+        self._furniture = None  # the map's fixed furniture as the search environment's boxes, built at the first search
+        if stream is not None:  # the arm's joints say where the robot's own hand is (the sim's body is its kinematics)
+            body = lab.scene.robot
+            stream.own_hand = lambda: body.to_base(body.tcp())
 
     def _write_map(self, tag: str) -> None:
         """A mental map of the last channel: written for failing checks and search steps, the moments worth seeing."""
@@ -146,8 +137,9 @@ class VisionChecks:
         first = self.stream.open_channel(atoms)
         self._remember(first.perception)
         values = dict(first.V)
-        values.update(self._place_values(atoms, values))
-        self._inside_values(atoms, first.perception, values)
+        wanted = [a for k, a in enumerate(atoms) if expected is None or expected[k]]
+        self._map_values(wanted, first.perception, values)
+        values.update(self._place_values(atoms, values, first.perception))
         groups: dict[str, list[Atom]] = {}
         for k, atom in enumerate(atoms):
             focus = focus_of([atom], self.seen)
@@ -163,42 +155,72 @@ class VisionChecks:
                     channel = self.stream.open_channel(group)
                     self._remember(channel.perception)
                     values.update(channel.V)
-                    self._inside_values(group, channel.perception, values)
+                    self._map_values(group, channel.perception, values)
         finally:
             if max(abs(a - b) for a, b in zip(body.head(), saved)) > 1e-6:
                 self._move_head(*saved)
         self.last = Channel(tuple(atoms), first.F, values, first.perception, first.timings_ms)
         return self.last
 
-    def _inside_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
-        """Inside(item, container) where the map has the container's inside: p(item) when most of the item's
-        back-projected points (placed in the world by the odometry) lie in that box, else what the relation
-        network read. The network has few views of items in the open toolbox to learn from; the points and the
-        map say it directly."""
+    def _map_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
+        """Inside(item, container) and On(item, surface) where the map has the container's inside or the surface's
+        supports: p(item) when the item's back-projected points (placed in the world by the odometry) lie in that
+        box or rest on that support (vexm_bt/robot/map_reads.py), else what the relation network read. The network
+        has few views of items in the open toolbox or on the floor to learn from; the points and the map say it
+        directly. Only ever raised, and only for the atoms given (a check passes the ones it expects to hold); never
+        On for an item whose box lies at the robot's hand (see :meth:`_held`)."""
         if perception is None:
             return
         odo = self.lab.rig.base.odometry()
+        pose = (odo.x, odo.y, odo.theta)
         for atom in atoms:
-            if atom.predicate != "inside" or len(atom.args) != 2:
+            if atom.predicate not in ("inside", "on") or len(atom.args) != 2:
                 continue
-            item, container = atom.args
-            obj, prop = perception.objects.get(item), self.lab.scene.layout.props.get(container)
-            inner = prop.inner() if prop is not None else None
-            if obj is None or inner is None or not obj.geometry.has_points:
+            item, where = atom.args
+            obj, prop = perception.objects.get(item), self.lab.scene.layout.props.get(where)
+            if obj is None or prop is None or not obj.geometry.has_points:
                 continue
-            if share_in_box(obj.geometry.points, (odo.x, odo.y, odo.theta), *inner) >= 0.5:
+            if atom.predicate == "inside":
+                inner = prop.inner()
+                agrees = inner is not None and share_in_box(obj.geometry.points, pose, *inner) >= 0.5
+            else:
+                agrees = (rests_on(obj.geometry.points, pose, prop.supports()) and not self._in_a_container(obj, pose)
+                          and not self._held(atom, perception))
+            if agrees:
                 values[atom] = max(values.get(atom, 0.0), obj.prob)
 
-    def _place_values(self, atoms: Sequence[Atom], seen: dict[Atom, float]) -> dict[Atom, float]:
-        """The atoms about the robot's place, from the base's odometry and the map; for the floor the larger of
-        that and what the stream saw (an item lying within reach makes the floor close too)."""
+    def _in_a_container(self, obj, pose) -> bool:
+        containers = [p.inner() for p in self.lab.scene.layout.props.values() if p.inner() is not None]
+        return any(share_in_box(obj.geometry.points, pose, *inner) >= 0.5 for inner in containers)
+
+    def _place_values(self, atoms: Sequence[Atom], seen: dict[Atom, float], perception=None) -> dict[Atom, float]:
+        """The atoms about the robot's place, from the base's odometry and the map; for the floor the largest of
+        that, what the stream saw, and p(item) of an item in view resting on the floor within ``FLOOR_REACH``
+        (an item lying within reach makes the floor close too: picking it up needs no approach)."""
         odo = self.lab.rig.base.odometry()
+        pose = (odo.x, odo.y, odo.theta)
         out = {}
         for atom in atoms:
             if place.answers(atom, self.footprints):
-                p = place.probability(atom, (odo.x, odo.y, odo.theta), self.footprints)
-                out[atom] = max(p, seen.get(atom, 0.0)) if atom.args[1] == "floor" else p
+                p = place.probability(atom, pose, self.footprints)
+                if atom.args[1] == "floor":
+                    p = max(p, seen.get(atom, 0.0), self._item_on_floor_within_reach(perception, pose))
+                out[atom] = p
         return out
+
+    def _item_on_floor_within_reach(self, perception, pose) -> float:
+        floor = self.lab.scene.layout.props.get("floor")
+        if perception is None or floor is None:
+            return 0.0
+        best = 0.0
+        for name, obj in perception.objects.items():
+            if name in LANDMARKS or name in ("robothand", "hand") or not obj.geometry.has_points:
+                continue
+            pts = obj.geometry.points
+            if (distance_to(pts, pose, pose[:2]) <= place.FLOOR_REACH and rests_on(pts, pose, floor.supports())
+                    and not self._in_a_container(obj, pose) and not self._held(Atom("on", (name, "floor")), perception)):
+                best = max(best, obj.prob)
+        return best
 
     def sense(self, atoms: Sequence[Atom], expected: Sequence[bool] | None = None) -> list[float]:
         values = self.channel(atoms, expected).V
@@ -208,18 +230,63 @@ class VisionChecks:
         return out
 
     def target_probability(self, target: str) -> float:
-        """p(target | phi) in a fresh view (a search step moved the camera)."""
+        """p(target | phi) in a fresh view (a search step moved the camera), where the head points: a search step
+        looks, it does not turn the head to where the target was last seen (that is the check's re-aim)."""
         atom = Atom("found", ("robot", target))
-        p = self.channel([atom]).V.get(atom, 0.0)
+        self._fill()
+        self.last = self.stream.open_channel([atom])
+        self._remember(self.last.perception)
+        p = self.last.V.get(atom, 0.0)
         self._write_map(f"search-{target}")
         return p
 
-    def policy_map(self, size: tuple[int, int]) -> np.ndarray:
-        """The search policy's observation: the mental map of a fresh view, with the support relations seen."""
+    def policy_map(self, size: tuple[int, int], min_pixels: float = 30.0) -> np.ndarray:
+        """The search policy's observation in a fresh view, drawn as the environment it trained in draws it: the
+        fixed furniture and the floor from the robot's map, seen from the odometry's pose with the head's angles
+        (the box model the policy learned on: vexm_bt/search/camera.py), and the movable things from the visual
+        stream: items and the person in its stable boxes with p >= 0.5, linked to the drawn support the stream
+        puts them on or in. Drawing the whole map from the stream's boxes (furniture half-seen, misnamed or at
+        the wrong depth, low-probability boxes) found 57% of 37 fault-started lab searches against 100% with
+        the ground-truth boxes; the furniture is what the robot's map knows anyway."""
+        from vexm_bt.search.camera import BoxSet, CameraModel, look
+        from vexm_bt.vision.mental_map import CLASSES, Detection, Relation, render_mental_map
+
         self._fill()
         perception = self.stream.perceive()
-        atoms = [a for a in candidate_atoms(perception.objects, perception.objects) if a.predicate in ("on", "inside")]
-        return mental_map(perception, self.stream.relations.probabilities(atoms, perception), size=size)
+        if self._furniture is None:
+            from vexm_bt.search.scene import build_scene
+
+            box_scene = build_scene(self.lab.scene.layout)
+            fixed = {n: t for n, t in box_scene.things.items() if n in self.footprints}
+            w, d = self.lab.scene.layout.room["size"]
+            self._furniture = (BoxSet.of(fixed), CameraModel(), (w / 2, d / 2))
+        boxes, camera, floor = self._furniture
+        odo, head = self.lab.rig.base.odometry(), self.lab.rig.head.state()
+        dets, names = [], []
+        for seen in look(boxes, camera, odo.x, odo.y, odo.theta, head.pan, head.tilt, floor):
+            if seen.pixels >= min_pixels and (seen.name in CLASSES or seen.name == "floor"):
+                dets.append(Detection(seen.name, seen.box, 1.0, seen.patch if seen.patch is not None else seen.depth))
+                names.append(seen.name)
+        movable = [n for n, o in perception.objects.items()
+                   if n in CLASSES and n not in self.footprints and n != "floor" and o.prob >= 0.5]
+        for n in movable:
+            o = perception.objects[n]
+            dets.append(Detection(n, o.box, 1.0, o.segment.depth_patch))
+            names.append(n)
+        supports = [Atom(pred, (n, where)) for n in movable for where in names if where not in movable
+                    for pred in ("on", "inside")]
+        values = self.stream.relations.probabilities(supports, perception) if supports else {}
+        self._map_values(supports, perception, values)
+        links = [Relation(a.predicate, names.index(a.args[0]), names.index(a.args[1])) for a, v in values.items() if v >= 0.5]
+        return render_mental_map(dets, links, size=size, reference=(camera.width, camera.height),
+                                 depth_range=(camera.min_depth, camera.max_depth))
+
+    @staticmethod
+    def _held(atom: Atom, perception) -> bool:
+        """Whether the atom is about an item that may be in the robot's hand: its box lies at the hand's (an item
+        the hand holds rests on nothing, and its box holds the floor or the table behind it: those points lie)."""
+        hand, item = perception.objects.get("robothand"), perception.objects.get(atom.args[0]) if atom.args else None
+        return hand is not None and item is not None and hand.prob >= 0.5 and at_hand(item.box, hand.box)
 
     def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
         """The probability of every sensed atom about ``names`` over the objects in view."""
@@ -227,10 +294,11 @@ class VisionChecks:
         perception = self.stream.perceive()
         atoms = candidate_atoms(names, perception.objects)
         out = self.stream.relations.probabilities(atoms, perception)
+        self._map_values(atoms, perception, out)
         # where the robot stands is known in view or not: its place relative to every mapped landmark named, and
         # to all of them and the floor when the robot itself is asked about (a repair then believes "on the floor"
         # where it is close to nothing, as the ground truth says, and can plan an approach from there)
         around = [*self.footprints, "floor"] if "robot" in names else names
         mine = [Atom(pred, ("robot", n)) for n in around for pred in place.PLACE_PREDICATES]
-        out.update(self._place_values(mine, out))  # it keeps the atoms place answers (mapped landmarks, the floor)
+        out.update(self._place_values(mine, out, perception))  # it keeps the atoms place answers (mapped landmarks, the floor)
         return out

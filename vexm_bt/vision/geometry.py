@@ -43,6 +43,16 @@ class CameraPose:
         """The head's heading in the base frame (the camera's forward on the floor plane)."""
         return math.atan2(self.forward[1], self.forward[0])
 
+    def project(self, point) -> tuple[float, float, float]:
+        """A base-frame point's pixel (u right, v down) and axial depth; the inverse of :meth:`back_project`."""
+        rel = np.asarray(point, dtype=float) - self.eye
+        depth = float(rel @ self.forward)
+        if depth <= 1e-6:
+            return math.nan, math.nan, depth
+        u = self.cx + float(rel @ self.right) * self.fx / depth - 0.5
+        v = self.cy - float(rel @ self.up) * self.fy / depth - 0.5
+        return u, v, depth
+
     def back_project(self, us: np.ndarray, vs: np.ndarray, depth: np.ndarray) -> np.ndarray:
         """(n, 3) base-frame points of pixels (u right, v down) with axial depths (m)."""
         x = (us + 0.5 - self.cx) * depth / self.fx

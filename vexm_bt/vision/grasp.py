@@ -9,10 +9,19 @@ side and squared, at ``SIZE`` x ``SIZE``) and says "empty" or which of the six i
 stream then reads Free(robot, robothand) = p(robothand) P(empty | crop) and Holding(robot, x) =
 p(robothand) (1 - P(empty | crop)) P(the item held is x) (:func:`holding_probability`).
 
+The same crop shows whether the person's hand is at the gripper: a second output, P(close), read
+for CloseTo(robothand, hand) = p(robothand) P(close | crop) at a hand-over, and a third, P(holds), whether
+that hand holds an item: Free(person, hand) = P(close) (1 - P(holds)) and Holding(person, x) = P(close)
+P(holds) p(x) for an item x the detector finds at the hand. The hands detector finds
+the person's hand there poorly (the hand is half hidden by the gripper and seen from very near:
+val AP of an empty person's hand 0.33; at a hand-over it found the hand at 0.46 on a chair behind),
+and the robot's own hand is the anchor: where the person's hand is, relative to it, is what counts.
+
 Trained on the simulator's own views (``vexm train grasp``): every view of a dataset folder where
 the robot's hand is in view, cropped at its true box and at the box the detectors find for it
 (``--boxes-from``), with a little jitter, labelled from the view's ground-truth atoms
-(``holding(robot, x)``, else empty).
+(``holding(robot, x)``, else empty; ``closeto(robothand, hand)`` for the second output; ``holding(person, x)``
+for the third, trained on the views where the person's hand is close).
 """
 
 from __future__ import annotations
@@ -27,6 +36,11 @@ import numpy as np
 from vexm_bt.errors import ModelFileError, VexmError
 
 CLASSES = ("empty", "spraybottle", "screwdriver", "hammer", "cup", "bottle", "spanner")
+CLOSE = "hand_close"  # the second output: the person's hand is at the gripper (closeto(robothand, hand))
+HOLDS = "hand_holds"  # the third: that hand holds an item (holding(person, x)); learned on views where it is close
+CLOSE_ATOM = "(closeto robothand hand)"
+OUTPUTS = (*CLASSES, CLOSE, HOLDS)
+AUX_WEIGHT = 0.5  # of the person's-hand losses against the contents' (a full weight cost the contents 3 points on validation)
 SIZE = 48  # px, the crop's side
 PAD = 0.3  # of the box's larger side, added on every side before the crop is squared
 FILE = "grasp_classifier.pt"
@@ -91,11 +105,12 @@ def build_net():
         return [nn.Conv2d(cin, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True)]
 
     return nn.Sequential(*block(3, 24), nn.MaxPool2d(2), *block(24, 48), nn.MaxPool2d(2), *block(48, 64), nn.MaxPool2d(2),
-                         *block(64, 96), nn.AdaptiveAvgPool2d(1), nn.Flatten(), nn.Dropout(0.2), nn.Linear(96, len(CLASSES)))
+                         *block(64, 96), nn.AdaptiveAvgPool2d(1), nn.Flatten(), nn.Dropout(0.2), nn.Linear(96, len(OUTPUTS)))
 
 
 class GraspClassifier:
-    """The trained network; ``probabilities(crops)`` gives (N, len(CLASSES)) softmax rows."""
+    """The trained network; ``probabilities(crops)`` gives (N, len(OUTPUTS)) rows: the contents' softmax, then
+    P(close) and P(holds), sigmoids."""
 
     def __init__(self, net, manifest: dict):
         self.net, self.manifest = net.eval(), manifest
@@ -106,12 +121,15 @@ class GraspClassifier:
     def probabilities(self, crops: np.ndarray) -> np.ndarray:
         torch = self._torch
         with torch.no_grad():
-            return torch.softmax(self.net(torch.from_numpy(np.ascontiguousarray(crops, dtype=np.float32))), dim=1).numpy()
+            logits = self.net(torch.from_numpy(np.ascontiguousarray(crops, dtype=np.float32)))
+            n = len(CLASSES)
+            return torch.cat([torch.softmax(logits[:, :n], dim=1), torch.sigmoid(logits[:, n:])], dim=1).numpy()
 
     def of_box(self, rgbs: Sequence[np.ndarray], box: Sequence[float]) -> dict[str, float]:
-        """The class probabilities of the hand in ``box``, averaged over the frames of the buffer."""
+        """The class probabilities of the hand in ``box``, P(close) and P(holds) (keys ``CLOSE``, ``HOLDS``), averaged
+        over the buffer's frames."""
         p = self.probabilities(np.stack([crop(rgb, box) for rgb in rgbs])).mean(axis=0)
-        return {c: float(v) for c, v in zip(CLASSES, p)}
+        return {c: float(v) for c, v in zip(OUTPUTS, p)}
 
 
 def load(models_dir: Path) -> GraspClassifier | None:
@@ -123,8 +141,9 @@ def load(models_dir: Path) -> GraspClassifier | None:
         return None
     fix = f"retrain it with: {REBUILD}"
     state, manifest = read_weights(path, fix)
-    if tuple(manifest.get("classes", ())) != CLASSES or manifest.get("size") != SIZE:
-        raise ModelFileError("was trained for other classes or another crop size", source=str(path), fix=fix)
+    if tuple(manifest.get("classes", ())) != CLASSES or manifest.get("size") != SIZE or tuple(manifest.get("outputs", ())) != OUTPUTS:
+        raise ModelFileError("was trained for other classes, another crop size or without the hand-over output",
+                             source=str(path), fix=fix)
     net = build_net()
     try:
         net.load_state_dict(state)
@@ -136,9 +155,10 @@ def load(models_dir: Path) -> GraspClassifier | None:
 # ---------------------------------------------------------------- training data
 
 
-def hand_views(folders: Iterable[Path], detectors=None) -> list[tuple[np.ndarray, tuple[float, float, float, float], int]]:
-    """(rgb, the robot hand's box, class index) for every view of the folders that shows the robot's hand: its
-    true box, and with ``detectors`` also the box they find for it (IoU >= 0.3), the box the stream will crop."""
+def hand_views(folders: Iterable[Path], detectors=None) -> list[tuple[np.ndarray, tuple[float, float, float, float], int, int, int]]:
+    """(rgb, the robot hand's box, class index, close, holds) for every view of the folders that shows the robot's
+    hand: its true box, and with ``detectors`` also the box they find for it (IoU >= 0.3), the box the stream will
+    crop. ``close`` is 1 where closeto(robothand, hand) holds, ``holds`` where the person holds an item."""
     import cv2
 
     from vexm_bt.vision.detection_data import _read_annotations
@@ -154,10 +174,16 @@ def hand_views(folders: Iterable[Path], detectors=None) -> list[tuple[np.ndarray
                 x, y, w, h = ann["bbox"]
                 boxes[ann["image_id"]] = (x, y, x + w, y + h, names[ann["category_id"]])
         held: dict[int, str] = {}
+        close: set[int] = set()
+        person_holds: set[int] = set()
         for rel in doc.get("relations", []):
             for atom in rel["atoms"]:
                 if atom["predicate"] == "holding" and atom["args"][0] == "robot" and atom["args"][1] in CLASSES:
                     held[rel["image_id"]] = atom["args"][1]
+                if atom.get("atom") == CLOSE_ATOM:
+                    close.add(rel["image_id"])
+                if atom["predicate"] == "holding" and atom["args"][0] == "person":
+                    person_holds.add(rel["image_id"])
         for img in doc["images"]:
             if img["id"] not in boxes:
                 continue
@@ -170,14 +196,16 @@ def hand_views(folders: Iterable[Path], detectors=None) -> list[tuple[np.ndarray
                 raise VexmError(f"missing or unreadable image {img['file_name']}", source=str(folder),
                                 fix="write the dataset again with vexm sim dataset")
             rgb = image[:, :, ::-1].copy()
-            out.append((rgb, tuple(box), CLASSES.index(label)))
+            near, holds = int(img["id"] in close), int(img["id"] in person_holds)
+            out.append((rgb, tuple(box), CLASSES.index(label), near, holds))
             if detectors is not None:
                 det = detectors.detect(rgb)
                 mine = [k for k, c in enumerate(det.classes) if c.startswith("robothand")]
                 if mine:
                     overlaps = iou_matrix(det.boxes[mine].reshape(-1, 4), np.array([box], dtype=np.float64))[:, 0]
                     if overlaps.max() >= 0.3:
-                        out.append((rgb, tuple(float(v) for v in det.boxes[mine[int(overlaps.argmax())]]), CLASSES.index(label)))
+                        out.append((rgb, tuple(float(v) for v in det.boxes[mine[int(overlaps.argmax())]]), CLASSES.index(label),
+                                    near, holds))
     if not out:
         raise VexmError("no view in these datasets shows the robot's hand", source=", ".join(map(str, folders)),
                         fix="use datasets written by vexm sim dataset (task views show the hand most)")
@@ -185,9 +213,9 @@ def hand_views(folders: Iterable[Path], detectors=None) -> list[tuple[np.ndarray
 
 
 def _batch(views, idx, rng: np.random.Generator | None):
-    crops, labels = [], []
+    crops, labels, close, holds = [], [], [], []
     for k in idx:
-        rgb, box, label = views[k]
+        rgb, box, label, near, held = views[k]
         jitter = None
         if rng is not None:
             jitter = rng.uniform([-0.08, -0.08, -0.15], [0.08, 0.08, 0.2])
@@ -199,19 +227,29 @@ def _batch(views, idx, rng: np.random.Generator | None):
             c = np.clip(c * rng.uniform(0.8, 1.2) + rng.uniform(-0.06, 0.06, size=(3, 1, 1)), 0, 1).astype(np.float32)
         crops.append(c)
         labels.append(label)
-    return np.stack(crops), np.array(labels)
+        close.append(near)
+        holds.append(held)
+    return np.stack(crops), np.array(labels), np.array(close), np.array(holds)
 
 
 def accuracy(classifier: GraspClassifier, views) -> dict:
     if not views:
         return {"n": 0}
-    crops, labels = _batch(views, range(len(views)), None)
-    pred = classifier.probabilities(crops).argmax(axis=1)
+    crops, labels, close, holds = _batch(views, range(len(views)), None)
+    probs = classifier.probabilities(crops)
+    pred = probs[:, :len(CLASSES)].argmax(axis=1)
     per = {CLASSES[c]: round(float(np.mean(pred[labels == c] == c)), 4) for c in range(len(CLASSES)) if np.any(labels == c)}
     empty = labels == 0
-    # what the checks need: is it holding at all, and the right item when it is
+    said_close, said_holds = probs[:, len(CLASSES)] >= 0.5, probs[:, len(CLASSES) + 1] >= 0.5
+    near, far = close == 1, close == 0
+    # what the checks need: is it holding at all, the right item when it is, and is the person's hand there
     return {"n": len(views), "accuracy": round(float(np.mean(pred == labels)), 4), "per_class": per,
-            "holding_vs_empty": round(float(np.mean((pred == 0) == empty)), 4)}
+            "holding_vs_empty": round(float(np.mean((pred == 0) == empty)), 4),
+            "hand_close": {"n_close": int(near.sum()), "n_apart": int(far.sum()),
+                           "tpr": round(float(said_close[near].mean()), 4) if near.any() else None,
+                           "tnr": round(float((~said_close[far]).mean()), 4) if far.any() else None},
+            "hand_holds": {"n": int(near.sum()), "accuracy": round(float(np.mean(said_holds[near] == (holds[near] == 1))), 4)
+                           if near.any() else None}}
 
 
 def train_grasp(folders: list[Path], val_folders: list[Path], out_dir: Path, epochs: int, seed: int, command: str,
@@ -235,23 +273,30 @@ def train_grasp(folders: list[Path], val_folders: list[Path], out_dir: Path, epo
     views = hand_views(folders, detectors)
     val = hand_views(val_folders, detectors) if val_folders else []
     labels = np.array([v[2] for v in views])
+    near = np.array([v[3] for v in views])
     counts = np.bincount(labels, minlength=len(CLASSES))
     # classes half-balanced by sampling (count^-1/2): "empty" is most views and must stay right (a missed slip
-    # is a missed fault), the items are few and must each be learned
-    weights = 1.0 / np.sqrt(np.maximum(counts[labels], 1))
+    # is a missed fault), the items are few and must each be learned; hand-over views (the person's hand at the
+    # gripper, a few percent of the views) half-balanced against the rest the same way
+    n_close = np.bincount(near, minlength=2)
+    weights = 1.0 / np.sqrt(np.maximum(counts[labels], 1)) / np.sqrt(np.maximum(n_close[near], 1))
     weights /= weights.sum()
     net = build_net()
     opt = torch.optim.AdamW(net.parameters(), lr=2e-3, weight_decay=1e-4)
     steps_per_epoch = max(1, len(views) // 32)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=2e-3, total_steps=epochs * steps_per_epoch)
-    loss_fn = torch.nn.CrossEntropyLoss()
+    loss_fn, close_loss = torch.nn.CrossEntropyLoss(), torch.nn.BCEWithLogitsLoss()
     for epoch in range(epochs):
         net.train()
         total = 0.0
         for _ in range(steps_per_epoch):
             idx = rng.choice(len(views), size=32, p=weights)
-            x, y = _batch(views, idx, rng)
-            loss = loss_fn(net(torch.from_numpy(x)), torch.from_numpy(y))
+            x, y, c, h = _batch(views, idx, rng)
+            out = net(torch.from_numpy(x))
+            n, near = len(CLASSES), torch.from_numpy(c == 1)
+            loss = loss_fn(out[:, :n], torch.from_numpy(y)) + AUX_WEIGHT * close_loss(out[:, n], torch.from_numpy(c).float())
+            if near.any():  # whether the person's hand holds something: only where it is in the crop
+                loss = loss + AUX_WEIGHT * close_loss(out[near, n + 1], torch.from_numpy(h).float()[near])
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -263,10 +308,11 @@ def train_grasp(folders: list[Path], val_folders: list[Path], out_dir: Path, epo
     path = out_dir / FILE
     torch.save(net.state_dict(), path)
     manifest = {"file": FILE, "sha256": model_files.sha256(path), "bytes": path.stat().st_size, "command": command, "seed": seed,
-                "classes": list(CLASSES), "size": SIZE, "pad": PAD, "epochs": epochs, "data": [str(f) for f in folders],
+                "classes": list(CLASSES), "outputs": list(OUTPUTS), "size": SIZE, "pad": PAD, "epochs": epochs, "data": [str(f) for f in folders],
                 "val_data": [str(f) for f in val_folders], "boxes_from": str(boxes_from) if boxes_from else None,
                 "detector_sha256": detectors.objects_manifest["sha256"] if detectors else None, "train_views": int(len(views)),
                 "train_views_per_class": {c: int(n) for c, n in zip(CLASSES, counts)},
+                "train_views_hand_close": int(n_close[1]),
                 "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
     classifier = GraspClassifier(net, manifest)
     manifest["metrics"] = {"train": accuracy(classifier, views), "val": accuracy(classifier, val)}

@@ -19,6 +19,7 @@ from vexm_bt.vision.geometry import CameraPose, ObjectGeometry, object_geometry
 from vexm_bt.vision.segment import Segment, Segmenter, saliency
 
 HANDS = {"robothand": ("robothand_empty", "robothand_holding"), "hand": ("hand_empty", "hand_holding")}
+OWN_HAND_MARGIN = 0.15  # of the box's size on each side: the arm's forward kinematics may put the grasp point at the edge
 IGNORED = ("distractor",)
 
 
@@ -72,10 +73,12 @@ def merge_hands(stable: Sequence[StableBox]) -> list[tuple[str, StableBox, float
 
 
 def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], depths: Sequence[np.ndarray], pose: CameraPose,
-             segmenter: Segmenter, grasp=None) -> Perception:
+             segmenter: Segmenter, grasp=None, own_hand: np.ndarray | None = None) -> Perception:
     """Stable boxes over the buffer, each segmented (eq. 2) in the frame it came from and back-projected. With a
     grasp classifier (vexm_bt/vision/grasp.py) the robot's hand's crop says what it holds, and its holding
-    probability is 1 - P(empty)."""
+    probability is 1 - P(empty). ``own_hand``: where the arm's forward kinematics puts the robot's grasp point
+    (base frame); a robot-hand box around its pixel is the robot's own hand for certain (p = 1), whatever the
+    detector's confidence: the robot knows where its hand is, the pixels say what is in it."""
     stable = stable_boxes(frames)
     h, w = depths[0].shape
     saliencies: dict[int, np.ndarray] = {}
@@ -90,8 +93,16 @@ def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], dept
         contents = grasp.of_box(rgbs, sb.box) if grasp is not None and name == "robothand" else None
         if contents is not None:
             holding = 1.0 - contents["empty"]
-        objects[name] = PerceivedObject(name, sb.prob, sb.box, seg, geom, holding, contents)
+        prob = 1.0 if name == "robothand" and own_hand is not None and _box_holds(sb.box, pose.project(own_hand)) else sb.prob
+        objects[name] = PerceivedObject(name, prob, sb.box, seg, geom, holding, contents)
     return Perception(objects, pose, (w, h))
+
+
+def _box_holds(box: Sequence[float], pixel: tuple[float, float, float]) -> bool:
+    u, v, depth = pixel
+    x0, y0, x1, y1 = box
+    mx, my = OWN_HAND_MARGIN * (x1 - x0), OWN_HAND_MARGIN * (y1 - y0)
+    return depth > 0 and x0 - mx <= u <= x1 + mx and y0 - my <= v <= y1 + my
 
 
 def mental_map(perception: Perception, values: dict | None = None, size: tuple[int, int] = (160, 120)) -> np.ndarray:

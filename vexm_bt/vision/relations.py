@@ -32,7 +32,7 @@ import numpy as np
 from vexm_bt.atoms import Atom
 from vexm_bt.errors import ModelFileError
 from vexm_bt.vision.geometry import pair_features, unary_features
-from vexm_bt.vision.grasp import holding_probability
+from vexm_bt.vision.grasp import CLOSE, HOLDS, at_hand, holding_probability
 from vexm_bt.vision.mental_map import CLASSES
 from vexm_bt.vision.perception import Perception
 
@@ -181,12 +181,21 @@ class RelationModel:
             if pred == "found":
                 out[atom] = p.prob(atom.args[1])
                 continue
+            at_gripper = _person_hand_at_gripper(atom, p)
+            if at_gripper is not None:  # the person's hand in the crop of the robot's (grasp.py)
+                out[atom] = at_gripper
+                continue
             if pred == "holding":
                 hand = p.objects.get(AGENT_HAND.get(atom.args[0], ""))
                 if hand is not None and hand.grasp is not None:  # what the hand's crop shows (grasp.py)
                     item = p.objects.get(atom.args[1])
                     out[atom] = hand.prob * holding_probability(hand.grasp, atom.args[1], item.box if item else None,
                                                                 item.prob if item else 0.0, hand.box)
+                    continue
+            if pred == "closeto" and atom.args == ("robothand", "hand"):
+                hand = p.objects.get("robothand")
+                if hand is not None and hand.grasp is not None and CLOSE in hand.grasp:  # the hand's crop (grasp.py)
+                    out[atom] = hand.prob * hand.grasp[CLOSE]
                     continue
             if pred == "free":
                 hand = p.objects.get(atom.args[1])
@@ -215,6 +224,25 @@ ITEMS = ("spraybottle", "screwdriver", "hammer", "cup", "bottle", "spanner")
 SURFACES = ("table", "shelf", "chair", "floor")
 CONTAINERS = ("toolbox",)
 OPENABLE = ("toolbox", "door")
+
+
+def _person_hand_at_gripper(atom: Atom, p) -> float | None:
+    """Free(person, hand) and Holding(person, x) where the crop of the robot's hand shows the person's hand at the
+    gripper (P(close) >= 0.5); None elsewhere (the hands detector's person's hand says). One item is at the gripper
+    and it is in one hand: the person holds it where the crop says their hand holds something and the robot's
+    does not, P(holds) P(empty); Free(person, hand) = P(close) (1 - that), Holding(person, x) = P(close) times that
+    times p(x) for an item the detector finds at the hand."""
+    if atom.predicate not in ("free", "holding") or atom.args[0] != "person":
+        return None
+    own = p.objects.get("robothand")
+    crop = own.grasp if own is not None else None
+    if crop is None or HOLDS not in crop or crop[CLOSE] < 0.5:
+        return None
+    near, passed = own.prob * crop[CLOSE], crop[HOLDS] * crop["empty"]
+    if atom.predicate == "free":
+        return near * (1.0 - passed) if atom.args[1] == "hand" else None
+    item = p.objects.get(atom.args[1])
+    return near * passed * item.prob if item is not None and at_hand(item.box, own.box) else 0.0
 
 
 def candidate_atoms(names, perceived) -> list[Atom]:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +58,9 @@ class VisualStream:
         self.frames: deque = deque(maxlen=buffer)
         self.pose: CameraPose | None = None
         self._last: tuple[np.ndarray, FrameDetections] | None = None  # the last frame's colour and its detections
+        # where the arm's forward kinematics puts the robot's grasp point now (base frame), or None: set by a world
+        # whose robot reads its arm (perception.perceive says what it is for)
+        self.own_hand: Callable[[], np.ndarray | None] | None = None
 
     def reset(self) -> None:
         """A new execution state: the old frames no longer show the world."""
@@ -82,7 +85,8 @@ class VisualStream:
         if not self.frames:
             raise RuntimeError("the stream has no frame: push one first")
         dets, rgbs, depths = zip(*self.frames)
-        return perceive(dets, rgbs, depths, self.pose, self.segmenter, self.grasp)
+        hand = self.own_hand() if self.own_hand is not None else None
+        return perceive(dets, rgbs, depths, self.pose, self.segmenter, self.grasp, hand)
 
     def open_channel(self, u: Iterable[Atom]) -> Channel:
         """V for the atoms ``u`` from the frames in the buffer."""

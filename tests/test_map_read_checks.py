@@ -1,0 +1,94 @@
+"""The checks' map reads in the lab (vexm_bt/sim/vision_checks.py): On and Inside raised from an item's points against
+the map, and the floor made close by an item resting on it within reach; an item the hand holds rests on nothing."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from tests.test_vision_units import cup_on_table_perception  # noqa: E402
+from vexm_bt.atoms import Atom  # noqa: E402
+from vexm_bt.sim.vision_checks import VisionChecks  # noqa: E402
+from vexm_bt.vision.geometry import ObjectGeometry  # noqa: E402
+from vexm_bt.vision.grasp import CLASSES, CLOSE  # noqa: E402
+from vexm_bt.vision.perception import PerceivedObject  # noqa: E402
+from vexm_bt.worlds.sim import SimWorld  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def lab():
+    world = SimWorld(0, checks="oracle", search="scan")
+    yield world.lab
+    world.close()
+
+
+def _base_frame(lab, world_pts: np.ndarray) -> np.ndarray:
+    odo = lab.rig.base.odometry()
+    c, s = math.cos(odo.theta), math.sin(odo.theta)
+    dx, dy = world_pts[:, 0] - odo.x, world_pts[:, 1] - odo.y
+    return np.column_stack([c * dx + s * dy, -s * dx + c * dy, world_pts[:, 2]])
+
+
+def _perception_with(lab, name: str, world_centre, prob: float = 0.8, box=(150.0, 150.0, 170.0, 180.0), grasp=None):
+    rng = np.random.default_rng(1)
+    x, y, z = world_centre
+    pts = np.column_stack([x + rng.normal(0, 0.02, 40), y + rng.normal(0, 0.02, 40), z + rng.uniform(0.0, 0.15, 40)])
+    p = cup_on_table_perception()
+    seg = p.objects["cup"].segment
+    p.objects = {name: PerceivedObject(name, prob, box, seg, ObjectGeometry(box, _base_frame(lab, pts), 0.5, 1.5))}
+    if grasp is not None:
+        p.objects["robothand"] = PerceivedObject("robothand", 0.9, (140.0, 140.0, 180.0, 190.0), seg,
+                                                 ObjectGeometry(box, np.zeros((0, 3)), 0.0, 0.0), 1 - grasp["empty"], grasp)
+    return p
+
+
+def _floor_spot_near_robot(lab, distance: float):
+    body = lab.scene.robot
+    return body.x + distance * math.cos(body.yaw + 1.2), body.y + distance * math.sin(body.yaw + 1.2)
+
+
+def test_an_item_on_the_floor_within_reach_raises_on_floor_and_the_floors_closeness(lab):
+    checks = VisionChecks(lab, stream=None)
+    x, y = _floor_spot_near_robot(lab, 0.7)
+    p = _perception_with(lab, "cup", (x, y, 0.0))
+    on_floor, on_table = Atom("on", ("cup", "floor")), Atom("on", ("cup", "table"))
+    values = {on_floor: 0.1, on_table: 0.3}
+    checks._map_values([on_floor, on_table], p, values)
+    assert values[on_floor] == pytest.approx(0.8) and values[on_table] == 0.3  # raised where the points agree only
+    close = Atom("closeto", ("robot", "floor"))
+    odo = lab.rig.base.odometry()
+    at_landmark = any(r.distance(odo.x, odo.y) <= 0.85 for r in checks.footprints.values())
+    assert at_landmark  # the robot starts at the door: by the map alone the floor is not close
+    assert checks._place_values([close], {}, None)[close] == 0.0
+    assert checks._place_values([close], {}, p)[close] == pytest.approx(0.8)
+    far = _perception_with(lab, "cup", (*_floor_spot_near_robot(lab, 1.6), 0.0))
+    assert checks._place_values([close], {}, far)[close] == 0.0  # out of reach: an approach is needed
+
+
+def test_only_the_atoms_given_are_raised_and_a_held_item_rests_on_nothing(lab):
+    checks = VisionChecks(lab, stream=None)
+    x, y = _floor_spot_near_robot(lab, 0.7)
+    on_floor = Atom("on", ("cup", "floor"))
+    values = {on_floor: 0.1}
+    checks._map_values([], _perception_with(lab, "cup", (x, y, 0.0)), values)
+    assert values[on_floor] == 0.1  # a check that expects it absent does not pass it on
+    holding = {c: 0.0 for c in CLASSES} | {"cup": 0.9, "empty": 0.1, CLOSE: 0.0}
+    # the cup's box at the hand's: it may be in the hand, whose box holds the floor behind it
+    assert VisionChecks._held(on_floor, _perception_with(lab, "cup", (x, y, 0.0), grasp=holding))
+    away = _perception_with(lab, "cup", (x, y, 0.0), box=(10.0, 200.0, 30.0, 230.0), grasp=holding)
+    assert not VisionChecks._held(on_floor, away)
+    assert not VisionChecks._held(on_floor, _perception_with(lab, "cup", (x, y, 0.0)))  # no hand in view
+
+
+def test_inside_the_toolbox_is_not_on_the_floor(lab):
+    checks = VisionChecks(lab, stream=None)
+    rect, z0, _ = lab.scene.layout.props["toolbox"].inner()
+    p = _perception_with(lab, "cup", (rect.cx, rect.cy, z0))
+    inside, on_floor = Atom("inside", ("cup", "toolbox")), Atom("on", ("cup", "floor"))
+    values = {inside: 0.0, on_floor: 0.0}
+    checks._map_values([inside, on_floor], p, values)
+    assert values[inside] == pytest.approx(0.8) and values[on_floor] == 0.0

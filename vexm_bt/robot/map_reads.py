@@ -1,0 +1,58 @@
+"""What an item's 3-D points say against the robot's map: inside a container's inside, resting on a support.
+
+The visual stream back-projects each segmented object to points in the base frame; the base's
+odometry places them in the world, where the map has every container's inside box and every
+surface's support rectangle and height (the floor is a support at height 0 over the room). These
+are the geometric halves of Inside and On: the relation networks have few views of items in an
+open toolbox or lying on the floor to learn from, and the points say it directly. The checks take
+the larger of the network's value and p(item) where the points agree (vexm_bt/sim/vision_checks.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+INNER_MARGIN = 0.03  # m around a container's inside: depth noise and the item's points on the rim
+REST_BELOW = 0.03  # m: the median of a resting item's points lies at most this far below its support (noise)
+REST_ABOVE = 0.18  # m, and at most this far above it (half the tallest item, and noise)
+SUPPORT_MARGIN = 0.03  # m around a support's rectangle
+MIN_POINTS = 8  # fewer points say nothing about where the item is
+
+
+def world_points(points: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
+    """Base-frame points (N, 3) in the world, with the base at ``pose`` (x, y, yaw)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    x = pose[0] + c * points[:, 0] - s * points[:, 1]
+    y = pose[1] + s * points[:, 0] + c * points[:, 1]
+    return np.stack([x, y, points[:, 2]], axis=1)
+
+
+def share_in_box(points: np.ndarray, pose: tuple[float, float, float], rect, z0: float, z1: float,
+                 margin: float = INNER_MARGIN) -> float:
+    """The share of points (N, 3) in the base frame at ``pose`` (x, y, yaw in the world) that lie in the world box
+    ``rect`` (a floor rectangle) x [z0, z1], grown by ``margin``."""
+    if len(points) == 0:
+        return 0.0
+    w = world_points(points, pose)
+    in_rect = np.array([rect.contains(px, py, margin) for px, py in w[:, :2]])
+    return float(np.mean(in_rect & (w[:, 2] >= z0 - margin) & (w[:, 2] <= z1 + margin)))
+
+
+def rests_on(points: np.ndarray, pose: tuple[float, float, float], supports) -> bool:
+    """Whether the item these points are of rests on one of ``supports`` (each a ``rect`` and a height ``z``): the
+    points' median lies over the rectangle, between a little below the height and half an item above it."""
+    if len(points) < MIN_POINTS:
+        return False
+    mx, my, mz = np.median(world_points(points, pose), axis=0)
+    return any(sup.rect.contains(float(mx), float(my), SUPPORT_MARGIN) and sup.z - REST_BELOW <= mz <= sup.z + REST_ABOVE
+               for sup in supports)
+
+
+def distance_to(points: np.ndarray, pose: tuple[float, float, float], xy: tuple[float, float]) -> float:
+    """The floor distance from ``xy`` to the median of the points in the world (inf with too few points)."""
+    if len(points) < MIN_POINTS:
+        return math.inf
+    mx, my, _ = np.median(world_points(points, pose), axis=0)
+    return math.hypot(float(mx) - xy[0], float(my) - xy[1])
