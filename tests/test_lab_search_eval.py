@@ -15,7 +15,7 @@ from tests.test_cli import assert_one_line_error, run_main  # noqa: E402
 from vexm_bt import lab_search_eval as lab_eval  # noqa: E402
 from vexm_bt.atoms import Atom  # noqa: E402
 from vexm_bt.cli import EXIT_OK  # noqa: E402
-from vexm_bt.search.camera import BoxSet, look  # noqa: E402
+from vexm_bt.search.camera import BoxSet, sees  # noqa: E402
 from vexm_bt.search.env import ACTIONS, Motion, SearchEnv, apply_action  # noqa: E402
 from vexm_bt.search.shortest import shortest_path  # noqa: E402
 from vexm_bt.sim.policy_search import load_agent  # noqa: E402
@@ -37,8 +37,7 @@ def test_path_cost_counts_in_policy_actions():
 
 
 def _in_view(scene, pose, head, target) -> bool:
-    w, d = scene.layout.room["size"]
-    return any(x.name == target and x.pixels >= 30 for x in look(BoxSet.of(scene.things), SearchEnv().camera, *pose, *head, (w / 2, d / 2)))
+    return sees(BoxSet.of(scene.things), SearchEnv().camera, pose, head, target, 30, scene.floor_extent)
 
 
 @pytest.mark.parametrize("kind", ["fell", "base_short", "base_turned", "person_moved"])

@@ -14,7 +14,7 @@ or by the ground truth's visibility (``"oracle"``).
   a head move costs max(|pan change| / 30 deg, |tilt change| / 15 deg), a turn |yaw change| / 45 deg,
   a drive its length / 0.4 m. One scan step (a 45-135 degree sweep or a 120 degree turn) costs 1.5-4.5.
 - **spl**: success weighted by l / max(p, l), l the box model's shortest path to a view of the target
-  (:func:`vexm_bt.search.shortest.shortest_view`), p the path taken.
+  (:func:`vexm_bt.search.shortest.shortest_path`), p the path taken.
 - **model_agreement**: the share of starts whose box-model shortest path, replayed in the lab, shows
   the target in the lab too: how far the layout environment the policy trained in predicts the lab.
 """
@@ -26,8 +26,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from vexm_bt.atoms import Atom
 from vexm_bt.drivers.goals import GoalStatus
-from vexm_bt.search.camera import BoxSet, CameraModel, look
+from vexm_bt.search.camera import BoxSet, CameraModel, sees
 from vexm_bt.search.env import START_TRIES, Motion
 from vexm_bt.search.scene import build_scene as build_box_scene
 from vexm_bt.search.shortest import shortest_path
@@ -53,14 +54,12 @@ def _state(world) -> tuple[float, ...]:
 
 
 def _in_view(world, target: str) -> bool:
-    truth = world.truth
-    return truth.pixel_counts().get(target, 0) >= truth.min_pixels
+    return world.truth.holds(Atom("found", ("robot", target)))
 
 
 def _box_sees(start: Start, camera: CameraModel) -> bool:
-    w, d = start.scene.layout.room["size"]
-    seen = look(BoxSet.of(start.scene.things), camera, *start.pose, *start.head, (w / 2, d / 2))
-    return any(s.name == start.target and s.pixels >= MIN_PIXELS for s in seen)
+    return sees(BoxSet.of(start.scene.things), camera, start.pose, start.head, start.target, MIN_PIXELS,
+                start.scene.floor_extent)
 
 
 def _apply(world, start: Start) -> None:

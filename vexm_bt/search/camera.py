@@ -218,6 +218,12 @@ def look(
     return out
 
 
+def sees(boxes: BoxSet, camera: CameraModel, pose: tuple[float, float, float], head: tuple[float, float], target: str,
+         min_pixels: float, floor: tuple[float, float] | None = None) -> bool:
+    """Whether ``target`` is in view from this pose and head with at least ``min_pixels`` visible."""
+    return any(s.name == target and s.pixels >= min_pixels for s in look(boxes, camera, *pose, *head, floor))
+
+
 def _floor(camera: CameraModel, eye, dirs, tbox, u, v, half: tuple[float, float]) -> Seen | None:
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(dirs[:, 2] < -1e-9, -eye[2] / dirs[:, 2], np.inf)

@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from vexm_bt.search.camera import BoxSet, CameraModel, Seen, look
+from vexm_bt.search.camera import BoxSet, CameraModel, Seen, look, sees
 from vexm_bt.search.scene import ITEM_CLASSES, Scene, SceneCache, pose_free
 from vexm_bt.search.starts import MAKERS, START_KINDS, Start, clamp_head
 from vexm_bt.sim.geometry import wrap
@@ -179,14 +179,10 @@ class SearchEnv(gym.Env):
             if start is None:
                 continue
             boxes = BoxSet.of(start.scene.things)
-            if not self._target_in(
-                look(boxes, self.camera, *start.pose, *start.head, self._floor_extent(start.scene)), start.target
-            ):
+            if not sees(boxes, self.camera, start.pose, start.head, start.target, self.min_pixels,
+                        self._floor_extent(start.scene)):
                 return start
         return None
-
-    def _target_in(self, seen: Sequence[Seen], target: str) -> bool:
-        return any(s.name == target and s.pixels >= self.min_pixels for s in seen)
 
     def _apply(self, action: int) -> bool:
         """Carry out one action; False when it could not move at all (a limit or an obstacle)."""
@@ -229,10 +225,7 @@ class SearchEnv(gym.Env):
         return self.target in names
 
     def _floor_extent(self, scene: Scene) -> tuple[float, float] | None:
-        if not self.floor:
-            return None
-        w, d = scene.layout.room["size"]
-        return w / 2, d / 2
+        return scene.floor_extent if self.floor else None
 
     def _cls(self, name: str) -> str | None:
         # the floor is no thing of the scene: it is seen by the floor rays of the camera

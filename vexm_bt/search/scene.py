@@ -122,6 +122,12 @@ class Scene:
     def room(self) -> Rect:
         return self.layout.room_rect
 
+    @property
+    def floor_extent(self) -> tuple[float, float]:
+        """The room's half sizes (it is centred at the origin): where the camera's floor rays may land."""
+        w, d = self.layout.room["size"]
+        return w / 2, d / 2
+
     def obstacles(self) -> list[Rect]:
         return [t.rect for t in self.things.values() if t.rect is not None]
 

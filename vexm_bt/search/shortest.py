@@ -8,7 +8,7 @@ environment's camera sees it. No detection noise: this is the path an oracle wou
 
 from __future__ import annotations
 
-from vexm_bt.search.camera import BoxSet, CameraModel, look
+from vexm_bt.search.camera import BoxSet, CameraModel, sees
 from vexm_bt.search.env import ACTIONS, Motion, apply_action
 from vexm_bt.search.scene import Scene
 
@@ -26,11 +26,10 @@ def shortest_path(scene: Scene, pose: tuple[float, float, float], head: tuple[fl
     already, None when no path of at most ``limit`` actions was found (or ``max_states`` were expanded)."""
     camera, motion = camera or CameraModel(), motion or Motion()
     boxes = BoxSet.of(scene.things)
-    w, d = scene.layout.room["size"]
-    extent = (w / 2, d / 2) if floor else None
+    extent = scene.floor_extent if floor else None
 
     def in_view(p, h) -> bool:
-        return any(s.name == target and s.pixels >= min_pixels for s in look(boxes, camera, *p, *h, extent))
+        return sees(boxes, camera, p, h, target, min_pixels, extent)
 
     frontier: list[tuple[tuple, tuple, list[int]]] = [(tuple(pose), tuple(head), [])]
     visited = {_key(pose, head)}

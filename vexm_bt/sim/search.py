@@ -42,8 +42,7 @@ class SimSearch(SearchHandle):
         if self.seen is not None:
             self.target_probability = self.seen(self.target)
             return self.target_probability >= 0.5
-        truth = self.lab.truth
-        seen = truth.pixel_counts().get(self.target, 0) >= truth.min_pixels
+        seen = self.lab.truth.holds(Atom("found", ("robot", self.target)))
         self.target_probability = 1.0 if seen else 0.0
         return seen
 

@@ -48,7 +48,9 @@ class VisionChecks:
         self.seen: dict[str, np.ndarray] = {}  # item -> world point where the stream last saw it (odometry + depth)
         # the robot's map of the lab: the fixed landmarks' footprints (the person moves: pixels find them)
         self.footprints = {n: prop.rect for n, prop in lab.scene.layout.props.items() if n not in ("person", "floor")}
-        self._furniture = None  # the map's fixed furniture as the search environment's boxes, built at the first search
+        # the map's container insides (world boxes), and its fixed furniture as the search environment's boxes
+        self.insides = [p.inner() for p in lab.scene.layout.props.values() if p.inner() is not None]
+        self._furniture = None  # built at the first search
         if stream is not None:  # the arm's joints say where the robot's own hand is (the sim's body is its kinematics)
             body = lab.scene.robot
             stream.own_hand = lambda: body.to_base(body.tcp())
@@ -190,8 +192,7 @@ class VisionChecks:
                 values[atom] = max(values.get(atom, 0.0), obj.prob)
 
     def _in_a_container(self, obj, pose) -> bool:
-        containers = [p.inner() for p in self.lab.scene.layout.props.values() if p.inner() is not None]
-        return any(share_in_box(obj.geometry.points, pose, *inner) >= 0.5 for inner in containers)
+        return any(share_in_box(obj.geometry.points, pose, *inner) >= 0.5 for inner in self.insides)
 
     def _place_values(self, atoms: Sequence[Atom], seen: dict[Atom, float], perception=None) -> dict[Atom, float]:
         """The atoms about the robot's place, from the base's odometry and the map; for the floor the largest of
@@ -258,8 +259,7 @@ class VisionChecks:
 
             box_scene = build_scene(self.lab.scene.layout)
             fixed = {n: t for n, t in box_scene.things.items() if n in self.footprints}
-            w, d = self.lab.scene.layout.room["size"]
-            self._furniture = (BoxSet.of(fixed), CameraModel(), (w / 2, d / 2))
+            self._furniture = (BoxSet.of(fixed), CameraModel(), box_scene.floor_extent)
         boxes, camera, floor = self._furniture
         odo, head = self.lab.rig.base.odometry(), self.lab.rig.head.state()
         dets, names = [], []
