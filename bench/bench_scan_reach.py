@@ -38,7 +38,7 @@ def run(seeds: int, drops: int, budget: int) -> dict:
 
     from vexm_bt.atoms import Atom
     from vexm_bt.robot.search import LOW_TILT
-    from vexm_bt.sim import search as sim_search
+    from vexm_bt.worlds import sim_scan as sim_search
     from vexm_bt.worlds.sim import SimWorld
 
     sweeps = {"baseline_-40": sweep_with_low_tilt(math.radians(-40)), "low_tilt_-47": sweep_with_low_tilt(LOW_TILT)}

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from vexm_bt.vision.bench import bench_vision, format_bench
+from vexm_bt.cli.vision_bench import bench_vision, format_bench
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__)

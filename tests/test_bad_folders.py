@@ -21,7 +21,7 @@ from rich.console import Console
 from vexm_bt.cli import EXIT_BAD_INPUT, EXIT_OK, main
 from vexm_bt.eventlog import load_events
 from vexm_bt.replay import ReplayState
-from vexm_bt.report_stats import attempts
+from vexm_bt.report.stats import attempts
 from vexm_bt.view import format_event, render
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -25,8 +25,8 @@ import pytest
 from vexm_bt import trees
 from vexm_bt.cli import EXIT_BAD_INPUT, EXIT_OK, main
 from vexm_bt.errors import VexmError
-from vexm_bt.language import load_language
 from vexm_bt.planning import pddl
+from vexm_bt.planning.language import load_language
 from vexm_bt.planning.session import PlanningSession
 
 ROOT = Path(__file__).resolve().parents[1]

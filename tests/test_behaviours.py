@@ -16,10 +16,11 @@ from vexm_bt.bt.plan_node import PlanNode
 from vexm_bt.drivers.goals import GoalHandle, GoalStatus
 from vexm_bt.planning.session import PlanningSession, apply_effects
 from vexm_bt.planning.steps import ActionKind
+from vexm_bt.records import SearchHandle
 from vexm_bt.runlog import RunLog
 from vexm_bt.runtime import Budgets, Runtime
 from vexm_bt.trees import load_tree
-from vexm_bt.worlds.base import SearchHandle, World
+from vexm_bt.worlds.base import World
 
 ROOT = Path(__file__).resolve().parents[1]
 LAB = ROOT / "domains" / "pddl" / "lab"

@@ -16,7 +16,7 @@ import pytest
 
 from vexm_bt.cli import EXIT_BAD_INPUT, EXIT_OK, main
 from vexm_bt.experiment import ExperimentConfig, plan_episodes, run_experiment
-from vexm_bt.experiment_faults import DEFAULT_SPEC, OnceInjector, armed_kinds, parse_shares
+from vexm_bt.experiment.faults import DEFAULT_SPEC, OnceInjector, armed_kinds, parse_shares
 from vexm_bt.sim.faults import KINDS
 
 VEXM = shutil.which("vexm", path=str(Path(sys.executable).parent)) or shutil.which("vexm")

@@ -1,4 +1,4 @@
-"""The checks' map reads in the lab (vexm_bt/sim/vision_checks.py): On and Inside raised from an item's points against
+"""The checks' map reads in the lab (vexm_bt/worlds/sim_vision.py): On and Inside raised from an item's points against
 the map, and the floor made close by an item resting on it within reach; an item the hand holds rests on nothing."""
 
 from __future__ import annotations
@@ -12,11 +12,11 @@ pytest.importorskip("pybullet")
 
 from tests.test_vision_units import cup_on_table_perception  # noqa: E402
 from vexm_bt.atoms import Atom  # noqa: E402
-from vexm_bt.sim.vision_checks import VisionChecks  # noqa: E402
 from vexm_bt.vision.geometry import ObjectGeometry  # noqa: E402
 from vexm_bt.vision.grasp import CLASSES, CLOSE  # noqa: E402
 from vexm_bt.vision.perception import PerceivedObject  # noqa: E402
 from vexm_bt.worlds.sim import SimWorld  # noqa: E402
+from vexm_bt.worlds.sim_vision import VisionChecks  # noqa: E402
 
 
 @pytest.fixture(scope="module")

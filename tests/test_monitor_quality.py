@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 
 from vexm_bt.errors import VexmError
-from vexm_bt.monitor_quality import failing_atoms, score_run, summarise
 from vexm_bt.report import format_table
-from vexm_bt.report_monitor import monitor_tables
+from vexm_bt.report.monitor import monitor_tables
+from vexm_bt.report.quality import failing_atoms, score_run, summarise
 
 APPROACH = "approach(robot, door, table)"
 GRASP = "grasp(robot, robothand, cup, table)"

@@ -21,7 +21,7 @@ FILES = ("detector_objects.pt", "detector_objects.manifest.json", "detector_hand
 
 def _frames(n: int) -> list[np.ndarray]:
     pytest.importorskip("pybullet")
-    from vexm_bt.sim.dataset import sample_views
+    from vexm_bt.dataset.views import sample_views
     from vexm_bt.sim.render import CameraModel
 
     views = sample_views(range(40_000_100, 40_000_100 + n), np.random.default_rng(3), CameraModel(), views_per_scene=1)

@@ -129,8 +129,8 @@ def test_a_missing_log_or_a_negative_speed_is_one_line(capsys, tmp_path):
 @pytest.fixture(scope="module")
 def live_run(tmp_path_factory):
     """A faulty bring run with the live view's snapshot taken after every tick: (snapshots by tick, events, summary)."""
-    from vexm_bt import running
-    from vexm_bt.cli import build_parser
+    from vexm_bt.run import task as running
+    from vexm_bt.run.config import RunConfig
     from vexm_bt.view import take_snapshot
 
     log = tmp_path_factory.mktemp("live") / "run"
@@ -140,12 +140,11 @@ def live_run(tmp_path_factory):
         executive.on_tick = lambda ex: snaps.__setitem__(ex.ticks, take_snapshot(title, ex.ticks, ex.root, ex.runtime))
         return executive.run()
 
-    args = build_parser().parse_args(["run", str(ROOT / "trees" / "bring_object.yaml"), "--faults", "noop:0.3,flip:0.3",
-                                      "--seed", "3", "--rate", "0", "--log", str(log)])
+    config = RunConfig(tree=str(ROOT / "trees" / "bring_object.yaml"), faults="noop:0.3,flip:0.3", seed=3, rate=0.0, log=str(log))
     monkey = pytest.MonkeyPatch()
     monkey.setattr(running, "run_in_view", in_view)
     try:
-        summary = running.run_task(args, view="live")
+        summary = running.run_task(config, view="live")
     finally:
         monkey.undo()
     events = [json.loads(x) for x in (log / "events.jsonl").read_text().splitlines()]

@@ -16,9 +16,9 @@ import pytest
 
 from vexm_bt.cli import EXIT_BAD_INPUT, EXIT_OK, main
 from vexm_bt.experiment import ExperimentConfig, run_experiment
-from vexm_bt.experiment_faults import parse_shares
-from vexm_bt.report_figures import FIGURES
-from vexm_bt.report_stats import attempts
+from vexm_bt.experiment.faults import parse_shares
+from vexm_bt.report.figures import FIGURES
+from vexm_bt.report.stats import attempts
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

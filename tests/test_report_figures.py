@@ -7,9 +7,9 @@ import re
 import pytest
 from matplotlib.colors import to_rgba
 
-from vexm_bt import report_figures
+from vexm_bt.report import figures as report_figures
 from vexm_bt.report import render_html
-from vexm_bt.report_stats import Table
+from vexm_bt.report.stats import Table
 
 
 @pytest.fixture

@@ -19,14 +19,14 @@ from tests.emulators.fake_robot import FakeArm, FakeBase, FakePanTilt
 from vexm_bt.atoms import Atom
 from vexm_bt.drivers.goals import GoalHandle, GoalStatus
 from vexm_bt.planning.steps import ActionKind, Step
+from vexm_bt.records import FaultRecord
 from vexm_bt.robot.faults import FaultFeed, Settled, parse_fault
 from vexm_bt.robot.lab_map import load_map
 from vexm_bt.robot.rig import RobotRig
 from vexm_bt.robot.truth import FaultStatus, StaticTruth, TruthSnapshot, parse_truth
-from vexm_bt.robot.world import RobotWorld
 from vexm_bt.runlog import RunLog
 from vexm_bt.runtime import Runtime
-from vexm_bt.worlds.base import FaultRecord
+from vexm_bt.worlds.robot import RobotWorld
 
 MAP = Path(__file__).parent / "fixtures" / "lab_map.yaml"
 SLIP = {"fault": "grasp_slip", "step": "lift cup", "changed": ["+(on cup floor)", "-(holding robot cup)"], "effective": True,
@@ -207,7 +207,7 @@ def test_a_repair_takes_the_bases_pose_from_the_truth():
 def test_the_served_backend_numbers_its_records_and_says_when_one_may_still_come():
     import io
 
-    from vexm_bt.sim.serve.faults import ServedFaults
+    from vexm_bt.serve.faults import ServedFaults
 
     sent = []
     lab = SimpleNamespace(scene=SimpleNamespace(time=1.5, unsettled=False))

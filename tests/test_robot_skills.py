@@ -20,7 +20,7 @@ from vexm_bt.robot import body
 from vexm_bt.robot.lab_map import load_map
 from vexm_bt.robot.rig import RobotRig
 from vexm_bt.robot.truth import StaticTruth, parse_truth
-from vexm_bt.robot.world import RobotWorld
+from vexm_bt.worlds.robot import RobotWorld
 
 MAP = Path(__file__).parent / "fixtures" / "lab_map.yaml"
 TABLE_STANCE = (-0.3, 0.15, math.pi / 2)
@@ -283,7 +283,7 @@ def test_a_lost_device_is_named():
 def test_the_robot_package_imports_no_simulator():
     code = textwrap.dedent("""
         import sys
-        import vexm_bt.robot.world, vexm_bt.robot.rig, vexm_bt.robot.skills, vexm_bt.robot.run, vexm_bt.robot.head
+        import vexm_bt.worlds.robot, vexm_bt.robot.rig, vexm_bt.robot.skills, vexm_bt.run.robot, vexm_bt.robot.head
         bad = sorted(m for m in sys.modules if m.startswith("vexm_bt.sim") or m == "pybullet")
         print(bad)
         sys.exit(1 if bad else 0)

@@ -10,8 +10,9 @@ import pytest
 pytest.importorskip("pybullet")
 cv2 = pytest.importorskip("cv2")
 
-from vexm_bt.sim.dataset import CATEGORIES, decode_rle, rle, write_dataset  # noqa: E402
+from vexm_bt.dataset.views import CATEGORIES, write_dataset  # noqa: E402
 from vexm_bt.sim.view import write_views  # noqa: E402
+from vexm_bt.vision.rle import decode_rle, encode_rle  # noqa: E402
 
 
 def test_a_dataset_of_three_images(tmp_path):
@@ -45,10 +46,10 @@ def test_a_dataset_of_three_images(tmp_path):
 def test_rle_round_trip():
     mask = np.zeros((5, 7), bool)
     mask[0, 0] = mask[2:4, 3:6] = True
-    seg = rle(mask)
+    seg = encode_rle(mask)
     assert seg["size"] == [5, 7] and sum(seg["counts"]) == 35
     assert (decode_rle(seg) == mask).all()
-    assert rle(np.zeros((2, 2), bool))["counts"] == [4]
+    assert encode_rle(np.zeros((2, 2), bool))["counts"] == [4]
 
 
 def test_views_are_written(tmp_path):

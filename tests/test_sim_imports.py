@@ -20,7 +20,7 @@ sys.meta_path.insert(0, Block())
 
 
 @pytest.mark.parametrize("module", ["vexm_bt.search.env", "vexm_bt.search.scene", "vexm_bt.sim.layout", "vexm_bt.sim.render",
-                                    "vexm_bt.robot.skills", "vexm_bt.sim.check_focus"])
+                                    "vexm_bt.robot.skills", "vexm_bt.worlds.check_focus"])
 def test_imports_without_pybullet(module):
     done = subprocess.run([sys.executable, "-c", BLOCK + f"import {module}"], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-400:]

@@ -18,12 +18,12 @@ from vexm_bt.drivers.goals import GoalStatus  # noqa: E402
 from vexm_bt.errors import ModelFileError, VexmError  # noqa: E402
 from vexm_bt.search.agent import DEFAULT_PATH, SearchAgent  # noqa: E402
 from vexm_bt.search.env import ACTIONS, SearchEnv  # noqa: E402
-from vexm_bt.sim import policy_search  # noqa: E402
 from vexm_bt.sim.geometry import wrap  # noqa: E402
-from vexm_bt.sim.policy_search import PolicySearch, observation  # noqa: E402
-from vexm_bt.sim.search import ScanSearch  # noqa: E402
 from vexm_bt.vision.mental_map import CLASSES, PALETTE, brightness, class_index  # noqa: E402
+from vexm_bt.worlds import sim_policy as policy_search  # noqa: E402
 from vexm_bt.worlds.sim import SimWorld  # noqa: E402
+from vexm_bt.worlds.sim_policy import PolicySearch, observation  # noqa: E402
+from vexm_bt.worlds.sim_scan import ScanSearch  # noqa: E402
 
 R, H = "robot", "robothand"
 

@@ -9,7 +9,7 @@ pytest.importorskip("pybullet")
 
 from tests.lab_problems import init_of  # noqa: E402
 from vexm_bt.atoms import Atom  # noqa: E402
-from vexm_bt.sim.task_views import CheckViewRecorder  # noqa: E402
+from vexm_bt.dataset.task_views import CheckViewRecorder  # noqa: E402
 from vexm_bt.worlds.sim import SimWorld  # noqa: E402
 
 

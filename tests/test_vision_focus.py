@@ -1,4 +1,4 @@
-"""Where a vision check looks (vexm_bt/sim/vision_checks.py): the atom's own hand, item, support or landmark."""
+"""Where a vision check looks (vexm_bt/worlds/sim_vision.py): the atom's own hand, item, support or landmark."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 pytest.importorskip("pybullet")
 
 from vexm_bt.atoms import Atom  # noqa: E402
-from vexm_bt.sim.vision_checks import focus_of, support_of  # noqa: E402
+from vexm_bt.worlds.sim_vision import focus_of, support_of  # noqa: E402
 
 
 def test_own_hand_first():

@@ -5,5 +5,5 @@
 server: topics and services, and the kinova-ros interfaces of the Jaco). Each protocol emulator
 models its device itself by default (what the driver tests check against) or hands the motion to
 a *backend*: ``vexm sim serve`` plugs in backends that drive the simulated lab
-(:mod:`vexm_bt.sim.serve`).
+(:mod:`vexm_bt.serve`).
 """

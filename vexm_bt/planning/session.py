@@ -14,9 +14,9 @@ import unified_planning.model as upm
 
 from vexm_bt.atoms import Atom, Literal
 from vexm_bt.errors import PlanningError, VexmError
-from vexm_bt.language import Language, load_language
 from vexm_bt.monitor import initial_transition
 from vexm_bt.planning import adl, limits, pddl, remote
+from vexm_bt.planning.language import Language, load_language
 from vexm_bt.planning.planner import DEFAULT_TIMEOUT_S
 from vexm_bt.planning.steps import ActionKind, ParsedPlan, Step
 

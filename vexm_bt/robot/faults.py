@@ -21,8 +21,8 @@ import threading
 import time
 
 from vexm_bt.drivers.goals import GoalHandle, GoalStatus
+from vexm_bt.records import FaultRecord
 from vexm_bt.robot.truth import TruthFeed, TruthSnapshot
-from vexm_bt.worlds.base import FaultRecord
 
 SETTLE_TIMEOUT = 30.0  # s an action waits for its faults (a dropped item settles within 6 s of sim time; the sim may lag)
 LATE = 1.0  # s after which a truth message counts as made after the action ended, whatever the backend's clock says

@@ -5,7 +5,7 @@ odometry places them in the world, where the map has every container's inside bo
 surface's support rectangle and height (the floor is a support at height 0 over the room). These
 are the geometric halves of Inside and On: the relation networks have few views of items in an
 open toolbox or lying on the floor to learn from, and the points say it directly. The checks take
-the larger of the network's value and p(item) where the points agree (vexm_bt/sim/vision_checks.py).
+the larger of the network's value and p(item) where the points agree (vexm_bt/worlds/sim_vision.py).
 """
 
 from __future__ import annotations

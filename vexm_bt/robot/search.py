@@ -1,6 +1,6 @@
 """The scripted visual search on the robot: sweep the head, then turn the base in place, over the drivers.
 
-The same script as the simulator's scan (:mod:`vexm_bt.sim.search` imports it from here). Each
+The same script as the simulator's scan (:mod:`vexm_bt.worlds.sim_scan` imports it from here). Each
 search step is one egocentric move (the head through :data:`SWEEP`, or a turn of :data:`TURN`),
 RUNNING while the device moves, then a look for the target in a view newer than the move.
 """
@@ -13,9 +13,9 @@ from collections.abc import Callable
 
 from vexm_bt.atoms import Atom
 from vexm_bt.drivers.goals import GoalHandle, GoalStatus
+from vexm_bt.records import SearchHandle
 from vexm_bt.robot.motion import DriveGoal, move_head
 from vexm_bt.robot.plane import wrap
-from vexm_bt.worlds.base import SearchHandle
 
 _D = math.radians
 # The low row looks as far down as the PTU-46 tilts (a head that stops higher is clipped to its own

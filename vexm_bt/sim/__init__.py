@@ -1,4 +1,4 @@
-"""The simulated lab: a pybullet world of primitives, its robot drivers, ground truth and data.
+"""The simulated lab: a pybullet world of primitives, its robot drivers, ground truth and faults.
 
 One job per module: ``shapes`` (compound primitive bodies), ``props`` (furniture, tools, the
 person), ``robot`` (the robot's body and arm kinematics), ``layout`` (the seeded arrangement
@@ -6,10 +6,11 @@ from ``scenes/lab.yaml``), ``scene`` (building it in pybullet, moving things, ho
 ``geometry``/``spatial``/``nav`` (floor geometry, viewpoint relations, base paths),
 ``render`` (the RGB-D camera), ``drivers`` (Base, Arm, PanTilt, Camera), ``truth``
 (relations from the 3-D state), ``faults``, ``lab`` (what actions work with, phase
-sequencing), ``actions`` (the lab actions as driver goals), ``search`` (the scripted scan),
-``dataset`` and ``view``. The world the executive talks to is
-:class:`vexm_bt.worlds.sim.SimWorld`; ``serve`` runs the lab in real time behind the real
-robot's protocols (``vexm sim serve``) and ``lab_map_export`` writes its map for such a robot.
+sequencing), ``actions`` (the lab actions as driver goals), ``view`` (camera views as PNG) and
+``lab_map_export`` (its map for a robot that is not the simulator). The simulator knows no world,
+vision or search: the world the executive talks to is :class:`vexm_bt.worlds.sim.SimWorld` (its
+vision checks and searches beside it in ``vexm_bt.worlds``), the datasets are :mod:`vexm_bt.dataset`
+and the lab behind the real robot's protocols is :mod:`vexm_bt.serve`.
 Only ``bullet`` imports pybullet (with its banner silenced), and only what builds, steps or renders
 the world imports ``bullet``: geometry, shapes, props and layout need no sim extra.
 """

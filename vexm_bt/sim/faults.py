@@ -15,7 +15,7 @@ import numpy as np
 from vexm_bt.atoms import Atom
 from vexm_bt.errors import VexmError
 from vexm_bt.faults import parse_fault_spec
-from vexm_bt.worlds.base import FaultRecord
+from vexm_bt.records import FaultRecord
 
 # kind -> (what it does, the actions it can hit)
 KINDS: dict[str, tuple[str, tuple[str, ...]]] = {

@@ -17,6 +17,7 @@ import numpy as np
 from vexm_bt.atoms import Atom
 from vexm_bt.drivers.goals import GoalHandle, Phase, instant_phase
 from vexm_bt.drivers.goals import PhasedGoal as ActionGoal  # noqa: F401  (the lab actions' name for it)
+from vexm_bt.records import FaultRecord
 from vexm_bt.robot.stances import STEP_CLOSER, footprint_free, nearest_stance
 from vexm_bt.sim import robot as rb
 from vexm_bt.sim.drivers import TOP_PITCHES, SimRig
@@ -27,7 +28,6 @@ from vexm_bt.sim.nav import plan_path
 from vexm_bt.sim.scene import Scene
 from vexm_bt.sim.shapes import parts_extent
 from vexm_bt.sim.truth import FLOOR_REACH, Truth
-from vexm_bt.worlds.base import FaultRecord
 
 SIDEWAYS = (math.radians(70), math.radians(150))  # bearings off the heading where a slipped object lands
 GRIP_CLEARANCE = 0.003  # m: how far above the arm's workspace floor the grasp point stays

@@ -152,6 +152,13 @@ class RobotBody:
         pos, rot = self.link_frame(CAMERA)
         return pos + rot @ np.array([0.02, 0.0, 0.0]), rot[:, 0], rot[:, 2]
 
+    def camera_in_base(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Eye, forward and up of the camera in the base frame (x ahead, z up, origin on the floor)."""
+        eye, fwd, up = self.camera_pose()
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        return self.to_base(eye), rot @ fwd, rot @ up
+
     def head_angles_to(self, point) -> tuple[float, float]:
         """Pan and tilt that put a world point on the optical axis."""
         return head_angles(self.to_base(point))

@@ -1,4 +1,4 @@
-"""Detection training data: the simulator's COCO-style datasets (vexm_bt/sim/FORMAT.md) as tensors in memory."""
+"""Detection training data: the simulator's COCO-style datasets (vexm_bt/dataset/FORMAT.md) as tensors in memory."""
 
 from __future__ import annotations
 
@@ -69,7 +69,7 @@ def item_bank(folders: list[Path], classes: tuple[str, ...], min_pixels: int = 3
     read from the datasets' exact masks. Only the language's items (supercategory ``item``)."""
     import cv2
 
-    from vexm_bt.sim.dataset import decode_rle
+    from vexm_bt.vision.rle import decode_rle
 
     index = {c: i + 1 for i, c in enumerate(classes)}
     bank: list[tuple] = []

@@ -1,6 +1,6 @@
 """``vexm train relations`` and ``vexm eval relations``: the relation model from simulator scenes, and its accuracy.
 
-Views of random scenes (vexm_bt/sim/dataset.py's sampler) go through the trained detectors and
+Views (random scenes' and lab tasks', handed in by :mod:`vexm_bt.dataset`) go through the trained detectors and
 segmenter; every type-correct sensed atom whose objects are in view (for Found: every one) is
 labelled by the simulator's ground truth. Training fits one network per relation on the
 perceived geometry (classes balanced) and the co-occurrence priors by ARD NMF; the evaluation
@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import itertools
 import json
 from collections.abc import Iterator
 from pathlib import Path
@@ -28,7 +27,6 @@ from vexm_bt.vision.relations import ENTITIES, FILE, LAMBDA_RANGE, RELATIONS, TA
 
 TRAIN_SCENES_START = 10_000_000
 PRIOR_WEIGHT = 5.0  # pseudo-observations the ARD-NMF reconstruction counts for in lambda
-VIEWS_PER_SCENE = 4
 
 
 @dataclasses.dataclass
@@ -45,18 +43,12 @@ def camera_pose_of(view):
     return CameraPose(k.fx, k.fy, k.cx, k.cy, eye, fwd, up)
 
 
-def labelled_views(scene_seeds, stream, progress: bool = False, extra_views=()) -> Iterator[LabelledView]:
-    """Perceive views of the scenes (one frame each), then ``extra_views`` (e.g. the views lab tasks take at
-    their checks, :mod:`vexm_bt.sim.task_views`), and label their atoms from the ground truth."""
+def labelled_views(views, stream, progress: bool = False, total: int | None = None) -> Iterator[LabelledView]:
+    """Perceive each view (one frame each: :mod:`vexm_bt.dataset` hands in random scenes' views and the
+    views lab tasks take at their checks) and label its atoms from the ground truth it carries."""
     from rich.progress import track
 
-    from vexm_bt.sim.dataset import sample_views
-    from vexm_bt.sim.render import CameraModel
-
-    seeds = list(scene_seeds)
-    rng = np.random.default_rng(seeds[0] if seeds else 0)
-    views = itertools.chain(sample_views(seeds, rng, CameraModel()), extra_views)
-    for view in track(views, total=len(seeds) * VIEWS_PER_SCENE, description="perceiving scenes", disable=not progress):
+    for view in track(views, total=total, description="perceiving scenes", disable=not progress):
         stream.reset()
         stream.push(view.rgb, view.depth, camera_pose_of(view))
         yield LabelledView(stream.perceive(), view.labelled_atoms())
@@ -81,11 +73,12 @@ def _fit_net(X: np.ndarray, y: np.ndarray, seed: int) -> dict[str, np.ndarray]:
     return net
 
 
-def train_relations(scene_seeds, out_dir: Path, stream, seed: int = 0, command: str = "", progress: bool = True,
-                    extra_views=()) -> dict:
-    """Fit the relation networks and priors on perceived views of ``scene_seeds`` and ``extra_views``."""
+def train_relations(views, out_dir: Path, stream, scenes: tuple[int, int], seed: int = 0, command: str = "",
+                    progress: bool = True, total: int | None = None) -> dict:
+    """Fit the relation networks and priors on the perceived ``views`` (of the scene seeds ``scenes``, A..B-1,
+    and any task views after them)."""
     out_dir = Path(out_dir)
-    views = list(labelled_views(scene_seeds, stream, progress, extra_views))
+    views = list(labelled_views(views, stream, progress, total))
     n = len(ENTITIES)
     holds = {r: np.zeros((n, n)) for r in RELATIONS}
     seen = {r: np.zeros((n, n)) for r in RELATIONS}
@@ -138,20 +131,20 @@ def train_relations(scene_seeds, out_dir: Path, stream, seed: int = 0, command: 
     path = out_dir / FILE
     model.save(path)
     manifest = {"file": FILE, "sha256": model_files.sha256(path), "bytes": path.stat().st_size, "command": command, "seed": seed,
-                "scenes": [min(scene_seeds), max(scene_seeds) + 1], "views": len(views), "nmf_rank": ranks, "samples": counts,
+                "scenes": list(scenes), "views": len(views), "nmf_rank": ranks, "samples": counts,
                 "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
     (out_dir / FILE.replace(".npz", ".manifest.json")).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
     return manifest
 
 
-def evaluate_relations(scene_seeds, stream, progress: bool = False, views: str = "random") -> dict:
-    """Per relation: accuracy, atoms counted, and the true-positive and true-negative rates."""
+def evaluate_relations(views, stream, progress: bool = False, n_views: int | None = None) -> dict:
+    """Per relation: accuracy, atoms counted, and the true-positive and true-negative rates (``n_views``: how many
+    views there are, for the progress bar)."""
     right = dict.fromkeys(RELATIONS, 0)
     total = dict.fromkeys(RELATIONS, 0)
     pos = {r: [0, 0] for r in RELATIONS}
     neg = {r: [0, 0] for r in RELATIONS}
-    for v in (labelled_views(scene_seeds, stream, progress) if views == "random"
-              else labelled_views((), stream, progress, _task_views(scene_seeds))):
+    for v in labelled_views(views, stream, progress, n_views):
         probs = stream.relations.probabilities([a for a, _ in v.atoms], v.perception)
         for atom, truth in v.atoms:
             said = probs.get(atom, 0.0) >= 0.5
@@ -168,29 +161,16 @@ def evaluate_relations(scene_seeds, stream, progress: bool = False, views: str =
             "n": int(sum(total.values())), "detail": detail}
 
 
-def _task_views(seeds):
-    from vexm_bt.sim.task_views import views_of_runs
-
-    return views_of_runs(seeds)
-
-
-def evaluate_detectors(scene_seeds, stream, progress: bool = False, views: str = "random") -> dict:
-    """mAP@0.5 of both detectors on views of the scenes (``views="tasks"``: of one task run per seed, at its
-    checks), against the renderer's exact boxes."""
+def evaluate_detectors(views, stream, progress: bool = False, total: int | None = None) -> dict:
+    """mAP@0.5 of both detectors on the views (random scenes', or a task run's at its checks), against the
+    renderer's exact boxes."""
     from rich.progress import track
 
-    from vexm_bt.sim.dataset import sample_views
-    from vexm_bt.sim.render import CameraModel
     from vexm_bt.vision.detection_eval import evaluate_heads_on
     from vexm_bt.vision.detector import HAND_CLASSES, OBJECT_CLASSES
 
-    seeds = list(scene_seeds)
-    rng = np.random.default_rng(seeds[0] if seeds else 0)
     images, truths = [], {"objects": [], "hands": []}
-    source = (itertools.islice(sample_views(seeds, rng, CameraModel()), len(seeds) * VIEWS_PER_SCENE) if views == "random"
-              else _task_views(seeds))
-    for view in track(source,
-                      total=len(seeds) * VIEWS_PER_SCENE, description="rendering scenes", disable=not progress):
+    for view in track(views, total=total, description="rendering scenes", disable=not progress):
         images.append(view.rgb.copy())
         for kind, classes in (("objects", OBJECT_CLASSES), ("hands", HAND_CLASSES)):
             rows = [(*box, classes.index(cat) + 1) for _, cat, _, _, box in view.annotated() if cat in classes]

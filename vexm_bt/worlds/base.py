@@ -9,55 +9,16 @@ visual stream; the hardware world from its devices and the visual stream.
 from __future__ import annotations
 
 import abc
-import dataclasses
 from collections.abc import Sequence
 
 from vexm_bt.atoms import Atom
 from vexm_bt.drivers.goals import GoalHandle
 from vexm_bt.planning.steps import Step
-
-
-@dataclasses.dataclass
-class FaultRecord:
-    """An injected fault, with its ground truth, for the run log and for scoring checks."""
-
-    kind: str  # e.g. "noop", "flip", "grasp_slip", "person_moved"
-    step: str  # the step it hit
-    changed: list[str]  # atoms whose truth it changed, "+(on x floor)" / "-(holding robot x)"
-    effective: bool  # False when the fault left the world as the nominal action would have
-
-    def to_json(self) -> dict:
-        return dataclasses.asdict(self)
-
-
-class SearchHandle(GoalHandle):
-    """A visual search in flight: one ``poll()`` per tick does one search step.
-
-    When it succeeds, ``perceived`` holds what the robot now sees about the target:
-    atom -> probability that it holds.
-    """
-
-    policy = "visual"  # the kind of search, as the log and the view name it ("scan", "a3c-lstm", "reveal")
-
-    def __init__(self, target: str, budget: int):
-        super().__init__(f"search({target})")
-        self.target = target
-        self.budget = budget
-        self.steps = 0
-        self.last_action = ""
-        self.target_probability = 0.0
-        self.perceived: dict[Atom, float] = {}
-
-    @property
-    def feedback(self) -> str:
-        text = f"searching {self.target}: step {self.steps}/{self.budget}"
-        if self.last_action:
-            text += f", {self.last_action}"
-        return text + f", p={self.target_probability:.2f}"
+from vexm_bt.records import FaultRecord, SearchHandle
 
 
 class World(abc.ABC):
-    """What the tree's leaves call. Subclasses: symbolic, sim, robot (vexm_bt.robot.world)."""
+    """What the tree's leaves call. Subclasses: symbolic, sim, robot (vexm_bt.worlds.robot)."""
 
     name: str = "world"
 

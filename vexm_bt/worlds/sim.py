@@ -12,15 +12,16 @@ from vexm_bt.drivers.base import Frame
 from vexm_bt.drivers.goals import GoalHandle
 from vexm_bt.errors import VexmError
 from vexm_bt.planning.steps import Step
+from vexm_bt.records import SearchHandle
 from vexm_bt.sim.actions import start_action
 from vexm_bt.sim.drivers import SimRig
 from vexm_bt.sim.faults import FaultInjector
 from vexm_bt.sim.lab import Lab
 from vexm_bt.sim.render import CameraModel
 from vexm_bt.sim.scene import build_scene
-from vexm_bt.sim.search import ScanSearch
 from vexm_bt.sim.truth import Truth
-from vexm_bt.worlds.base import SearchHandle, World
+from vexm_bt.worlds.base import World
+from vexm_bt.worlds.sim_scan import ScanSearch
 
 CHECKS = ("vision", "oracle")  # the visual stream on rendered frames, the simulator's ground truth
 SEARCHES = ("policy", "scan")  # the learned A3C-LSTM search, the scripted sweep
@@ -66,7 +67,7 @@ class SimWorld(World):
         self.checks = checks
         self.vision = None
         if vision is not None:
-            from vexm_bt.sim.vision_checks import VisionChecks
+            from vexm_bt.worlds.sim_vision import VisionChecks
 
             self.vision = VisionChecks(self.lab, vision)
         self._initial = self.truth.state()
@@ -87,7 +88,7 @@ class SimWorld(World):
                 raise VexmError("a policy file applies to the learned search only", fix="drop it, or search with 'policy'")
             return None
         try:
-            from vexm_bt.sim.policy_search import load_agent
+            from vexm_bt.worlds.sim_policy import load_agent
         except ImportError as exc:
             raise VexmError(f"the learned search needs torch and gymnasium ({exc})", fix="install them, or search with 'scan'") from None
         return load_agent(policy_path, seed)
@@ -110,7 +111,7 @@ class SimWorld(World):
     def search(self, target: str, budget: int) -> SearchHandle:
         seen = self.vision.target_probability if self.vision is not None else None
         if self.agent is not None:
-            from vexm_bt.sim.policy_search import PolicySearch
+            from vexm_bt.worlds.sim_policy import PolicySearch
 
             maps = self.vision.policy_map if self.vision is not None else None
             return PolicySearch(self.lab, target, budget, self.perceive_about, self.agent, seen, map_source=maps)

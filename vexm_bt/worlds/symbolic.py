@@ -18,7 +18,8 @@ from vexm_bt.drivers.goals import GoalHandle
 from vexm_bt.faults import parse_fault_spec
 from vexm_bt.planning.session import PlanningSession, apply_effects, holds
 from vexm_bt.planning.steps import ActionKind, Step
-from vexm_bt.worlds.base import FaultRecord, SearchHandle, World
+from vexm_bt.records import FaultRecord, SearchHandle
+from vexm_bt.worlds.base import World
 
 FAULT_KINDS = ("noop", "flip")
 

@@ -1,0 +1,154 @@
+"""``vexm run TREE --robot FILE``: tick a tree on the robot a robot YAML file describes, through its drivers.
+
+Safety: however the run ends (success, failure, Ctrl-C, SIGTERM, SIGHUP, an exception, a lost
+device) every device is stopped (the base at zero velocity, the arm and the head halted)
+before this returns or raises, and the run folder's log and summary are written. A lost
+device stops the run at the next tick with one line naming it.
+
+Faults: where the backend tells of the faults it injects (``vexm sim serve``), they are logged
+and scored as the sim world's (``faults_scored: true``); elsewhere (a real robot) nothing is
+known of them, and the summary's fault counts are null (``faults_scored: false``).
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from vexm_bt.atoms import Literal
+from vexm_bt.errors import VexmError
+
+# a summary's fault fields, null where the robot's faults are unknown
+FAULT_FIELDS = ("faults_injected", "faults_detected", "faults_recovered", "faults_without_effect", "false_alarms", "faults")
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP: unwinds like Ctrl-C, so every running goal is cancelled and every device stopped."""
+
+
+def _raise_terminated(signum, _frame):
+    raise Terminated(signal.Signals(signum).name)
+
+
+def _install(handlers: dict) -> dict:
+    """Set signal handlers; the ones they replace. Off the main thread (signals cannot be handled there) nothing changes."""
+    old = {}
+    for sig, handler in handlers.items():
+        try:
+            old[sig] = signal.signal(sig, handler)
+        except ValueError:
+            pass
+    return old
+
+
+def _known(session):
+    def known(atom) -> bool:
+        try:
+            session.check_literal(Literal(atom, True))
+        except VexmError:
+            return False
+        return True
+    return known
+
+
+def _refuse_options(config) -> str:
+    if config.world == "sim":
+        raise VexmError("--robot and --world sim exclude each other", fix="drop --world sim to run on the robot")
+    if config.faults:
+        raise VexmError("--faults applies to the symbolic and sim worlds", fix="a robot's faults are its own (vexm sim serve --faults)")
+    if config.policy or config.search == "policy":
+        raise VexmError("the learned search is not available on the robot yet", fix="drop --policy / --search policy (the scan runs)")
+    checks = config.checks or "oracle"
+    if checks == "oracle" and (config.buffer is not None or config.models):
+        raise VexmError("--buffer and --models apply to --checks vision only", fix="drop them, or check with vision")
+    return checks
+
+
+def run_on_robot(config, *, view: str = "none", start_fields: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Run ``config.tree`` on ``config.robot``; the summary, also written to the run folder."""
+    from vexm_bt.bt.plan_node import reset_plan_ids
+    from vexm_bt.executive import Executive
+    from vexm_bt.robot.faults import FaultFeed
+    from vexm_bt.robot.rig import RobotRig
+    from vexm_bt.run.task import load_for_run, log_plans, run_in_view, summarise
+    from vexm_bt.runlog import RunLog
+    from vexm_bt.runtime import Budgets, Runtime
+    from vexm_bt.worlds.robot import RobotWorld
+
+    if config.retries < 0 or config.search_steps < 1 or config.max_ticks < 1 or config.rate < 0:
+        raise VexmError("--retries, --search-steps, --max-ticks and --rate must be positive", fix="e.g. --retries 10")
+    checks = _refuse_options(config)
+    reset_plan_ids()
+    stem = Path(config.tree).stem if config.tree else Path(config.problem or "run").stem
+    folder = Path(config.log) if config.log else Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}-robot"
+    log = RunLog(folder)  # first: a run that cannot even connect still leaves its log and summary
+    rig = world = loaded = runtime = result = None
+    error: BaseException | None = None
+    handlers = _install({signal.SIGTERM: _raise_terminated, signal.SIGHUP: _raise_terminated})
+    try:
+        rig = RobotRig.from_file(config.robot)
+        log.event("robot", file=str(config.robot), devices=rig.backends_json(), map=rig.map.source, checks=checks)
+        rig.connect(skip=("camera",) if checks == "oracle" else ())
+        log.event("connected", devices=sorted(rig.backends))
+        world = RobotWorld(rig, checks=checks, search=config.search or "scan", models_dir=config.models,
+                           buffer=3 if config.buffer is None else config.buffer, fault_feed=FaultFeed.attach(rig.truth))
+        # oracle: the initial state is what the backend says holds; vision: the problem file's (the stream sees one view)
+        initial = (lambda session: world.initial_atoms(_known(session))) if checks == "oracle" else None
+        loaded = load_for_run(config, initial_state=initial)
+        world.record_to(folder)
+        runtime = Runtime(loaded.session, world, log, Budgets(search_steps=config.search_steps, retries=config.retries))
+        feed = world.fault_feed
+        log.event("run_start", tree=str(loaded.source), params=loaded.params, world=world.name,
+                  faults=feed.spec if feed is not None else "", faults_scored=feed is not None, seed=config.seed,
+                  robot=str(config.robot), checks=checks, devices=rig.backends_json(),
+                  initial=sorted(map(str, loaded.session.initial_state)), **(start_fields or {}))
+        log_plans(log, loaded.root)
+        executive = Executive(loaded.root, runtime, rate_hz=config.rate, max_ticks=config.max_ticks, guard=world.health)
+        executive.setup()
+        result = run_in_view(executive, view, log, f"vexm run {loaded.name} (robot)")
+    except BaseException as exc:  # noqa: BLE001  every way out stops the devices and writes the summary
+        error = exc
+    finally:
+        previous = _install(dict.fromkeys((signal.SIGINT, signal.SIGTERM), signal.SIG_IGN))  # a second Ctrl-C must not cut the stop short
+        try:
+            if rig is not None:
+                rig.close()
+        finally:
+            _install(previous)
+            _install(handlers)
+    stopped = {"devices_stopped": rig is not None, "stop_problems": list(rig.stop_problems) if rig is not None else []}
+    if result is not None:
+        summary = summarise(result, runtime, loaded, config, folder)
+        summary.update(robot=str(config.robot), checks_from=checks, devices=rig.backends_json(), **stopped)
+        if result.reason:
+            summary["reason"] = result.reason
+        if not world.faults_scored:
+            summary.update(dict.fromkeys(FAULT_FIELDS))
+        summary["faults_scored"] = world.faults_scored
+    else:
+        interrupted = isinstance(error, KeyboardInterrupt)
+        reason = (f"stopped by {error}" if isinstance(error, Terminated) else "interrupted") if interrupted else _one_line(error)
+        log.event("task_end", status="interrupted" if interrupted else "error", ticks=0, wall_s=0.0, reason=reason)
+        summary = {"success": False, "status": "interrupted" if interrupted else "error", "reason": reason,
+                   "actions_executed": 0, "checks": 0, "failures_detected": 0, "searches": 0, "replans": 0, "ticks": 0,
+                   "wall_s": 0.0, **dict.fromkeys(FAULT_FIELDS), "faults_scored": False, "tree": str(config.tree or config.problem),
+                   "params": {}, "world": "robot", "seed": config.seed, "log": str(folder), "robot": str(config.robot),
+                   "checks_from": checks, "devices": rig.backends_json() if rig is not None else {}, **stopped}
+    log.write_summary(summary)
+    log.close()
+    if error is not None and not isinstance(error, KeyboardInterrupt):
+        raise error
+    if result is not None and result.reason:
+        print(f"vexm: error: {result.reason}; the run stopped and every device was stopped (log {folder})", file=sys.stderr)
+    return summary
+
+
+def _one_line(exc: BaseException | None) -> str:
+    if exc is None:
+        return ""
+    if isinstance(exc, VexmError):
+        return exc.render()
+    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"

@@ -1,0 +1,158 @@
+"""The robot as a world: steps run as skills over the drivers, checks answer from what the robot perceives.
+
+``checks="oracle"`` answers from the backend's ground truth (the truth topic of an emulated
+robot); each check first waits for a percept newer than the last action (a goal: RUNNING
+meanwhile). ``checks="vision"`` answers from the visual stream on the camera's frames
+(:mod:`vexm_bt.robot.vision`: each check fills the frame buffer first), which also gives the
+skills the poses of what it detects. The search is the scripted scan through the head and the base.
+
+Where the backend injects faults and tells of them (``fault_feed``, :mod:`vexm_bt.robot.faults`),
+each action ends once its faults are in, and they are drained as the sim world's are; with oracle
+checks what the robot sees of the lab includes where it stands (the truth's pose of the base),
+so a repair also repairs the pose a slip of the wheels left wrong in the odometry.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+
+from vexm_bt.atoms import Atom
+from vexm_bt.drivers.goals import GoalHandle
+from vexm_bt.errors import VexmError
+from vexm_bt.planning.steps import Step
+from vexm_bt.records import FaultRecord, SearchHandle
+from vexm_bt.robot.faults import FaultFeed, Settled
+from vexm_bt.robot.poses import Poses, TruthPerception
+from vexm_bt.robot.rig import RobotRig
+from vexm_bt.robot.search import FreshView, RobotScan
+from vexm_bt.robot.skills import Robot, start_skill
+from vexm_bt.worlds.base import World
+
+CHECKS = ("vision", "oracle")
+SEARCHES = ("scan",)
+STATIC = (Atom("hashand", ("robot", "robothand")), Atom("hashand", ("person", "hand")))
+
+
+class RobotWorld(World):
+    """A lab task on the robot ``rig`` describes (connected by the caller)."""
+
+    name = "robot"
+
+    def __init__(self, rig: RobotRig, poses: Poses | None = None, checks: str = "oracle", search: str | None = "scan",
+                 stream=None, models_dir=None, buffer: int = 3, fault_feed: FaultFeed | None = None):
+        super().__init__()
+        if checks not in CHECKS:
+            raise VexmError(f"unknown checks '{checks}' for the robot", fix=f"use one of {', '.join(CHECKS)}")
+        if search not in (None, *SEARCHES):
+            raise VexmError(f"search '{search}' is not available on the robot", fix=f"use {', '.join(SEARCHES)}")
+        self.rig = rig
+        self.checks = checks
+        self.fault_feed = fault_feed
+        self._step = ""  # the step acting now: the faults drained at its end are its
+        self.vision = None
+        if checks == "vision":
+            if rig.devices.camera is None:
+                raise VexmError("vision checks need a camera, and this robot file names none", source=rig.source or None,
+                                fix="add 'camera: {type: xtion-rosbridge, ...}', or check with oracle")
+            if stream is None:
+                from vexm_bt.vision.stream import VisualStream
+
+                stream = VisualStream(models_dir, buffer=buffer, threads=1)
+            from vexm_bt.robot.vision import VisionChecks
+
+            self.vision = VisionChecks(stream, rig.devices.camera, rig.devices.head, rig.localizer)
+            self.perception = self.vision.poses
+        else:
+            if rig.truth is None:
+                raise VexmError("oracle checks need the backend's ground truth, and this robot file names no truth topic",
+                                source=rig.source or None, fix="add 'truth: {host, port, topic}' (an emulated robot), or check with vision")
+            self.perception = TruthPerception(rig.truth)
+        self.poses = poses or Poses(rig.map, self.perception)
+        self.robot = Robot(rig.devices, rig.localizer, self.poses)
+
+    @property
+    def search_policy(self) -> str:
+        return "scan"
+
+    @property
+    def faults_scored(self) -> bool:
+        """Whether this robot's faults are known (its backend tells of those it injects)."""
+        return self.fault_feed is not None
+
+    # ------------------------------------------------------------ acting
+    def start(self, step: Step) -> GoalHandle:
+        if self.vision is not None:
+            self.vision.new_state()
+        self._step = step.name
+        handle = start_skill(self.robot, step.name, step.action, step.args)
+        if self.fault_feed is None:
+            return handle
+        return Settled(handle, self.fault_feed, self.rig.truth)
+
+    def drain_faults(self) -> list[FaultRecord]:
+        if self.fault_feed is not None:
+            # named by the step they hit, as the sim world's (the backend's own name for the event is on its stderr)
+            self.faults += [dataclasses.replace(r, step=self._step or r.step) for r in self.fault_feed.take()]
+        return super().drain_faults()
+
+    def search(self, target: str, budget: int) -> SearchHandle:
+        # the stream reads a new frame for each look itself: any time is a fresh view
+        stamp = (lambda: time.monotonic()) if self.vision is not None else self.perception.stamp
+        return RobotScan(self.robot, target, budget, self.perceive_about, self._seen, stamp)
+
+    # ------------------------------------------------------------ looking
+    def look(self, atoms: Sequence[Atom], expected: Sequence[bool]) -> GoalHandle | None:
+        if self.vision is not None:
+            return self.vision.look(atoms)
+        return FreshView(self.perception.stamp)
+
+    def sense(self, atoms: Sequence[Atom]) -> list[float]:
+        if self.vision is not None:
+            out = self.vision.sense(atoms)
+            if any(a == Atom("found", ("robot", "person")) and p >= 0.5 for a, p in zip(atoms, out)):
+                self.poses.see_person()
+            return out
+        now = self.perception.atoms() or frozenset()
+        if Atom("found", ("robot", "person")) in now:
+            self.poses.see_person()
+        return [1.0 if a in now else 0.0 for a in atoms]
+
+    def _seen(self, target: str) -> float:
+        if self.vision is not None:
+            return self.vision.target_probability(target)
+        seen = self.poses.seen(target)
+        if seen and target == "person":
+            self.poses.see_person()
+        return 1.0 if seen else 0.0
+
+    def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
+        if self.vision is not None:
+            return {a: p for a, p in self.vision.last.items() if set(names) & set(a.args)}
+        self._relocalize()
+        wanted = set(names)
+        return {a: 1.0 for a in (self.perception.atoms() or ()) if wanted & set(a.args)}
+
+    def _relocalize(self) -> None:
+        """Take the base's pose from the truth (called when the robot looks at rest: after a search, in a repair)."""
+        snap = self.rig.truth.latest() if self.rig.truth is not None else None
+        if snap is not None and snap.robot is not None:
+            self.rig.localizer.calibrate(snap.robot)
+
+    def initial_atoms(self, known=None) -> set[Atom]:
+        """The task's initial state: the static facts, the arm's state and what is perceived now.
+
+        ``known(atom)`` keeps only atoms the planning problem can state (its objects and predicates).
+        """
+        out = set(STATIC)
+        if self.robot.arm_stowed():
+            out.add(Atom("armstowed", ("robot",)))
+        out |= set(self.perception.atoms() or ())
+        return {a for a in out if known is None or known(a)}
+
+    def health(self) -> str | None:
+        return self.rig.health()
+
+    def close(self) -> None:
+        self.rig.close()

@@ -1,0 +1,303 @@
+"""Checks answered by the visual stream on the simulated Xtion's frames (``--checks vision``).
+
+Each check opens a channel (vexm_bt/vision/stream.py): the camera's frames of the current
+execution state fill the buffer (up to L; an action or a search step starts a new state),
+the stream gives every atom of the check its probability. The robot looks at what it checks:
+the actions already point the head at their landmark or item, so the check is read in the
+current view first; the atoms that do not hold there are read again, each group in a view of what
+it is about: the robot's own hand (where the arm's forward kinematics puts it), an item (where the
+stream last saw it, else the landmark the check puts it on or in), a landmark (where the map has
+it) or the person (where they were last seen); then the head turns back. Every head move goes
+through the pan-tilt driver. The robot's own place (CloseTo and InFront of a mapped landmark) is
+read from the base's odometry against the map (vexm_bt/robot/place.py says why). Nothing here
+reads the simulator's ground truth (the look points come from the robot's map, its odometry and
+what the stream saw).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from vexm_bt.atoms import Atom
+from vexm_bt.robot import place
+from vexm_bt.robot.map_reads import distance_to, rests_on, share_in_box
+from vexm_bt.vision.geometry import CameraPose
+from vexm_bt.vision.grasp import at_hand
+from vexm_bt.vision.perception import mental_map
+from vexm_bt.vision.relations import candidate_atoms
+from vexm_bt.vision.stream import Channel, VisualStream, same_pose
+from vexm_bt.worlds.check_focus import LANDMARKS, focus_of, support_of
+
+MAX_MAPS = 400  # per run: a long run with many failures still writes a bounded folder
+
+
+AIM_TOLERANCE = 0.05  # rad: a head this close to the focus already looks at it
+class VisionChecks:
+    """The stream over a sim lab's camera."""
+
+    def __init__(self, lab, stream: VisualStream):
+        self.lab = lab
+        self.stream = stream
+        self.last: Channel | None = None
+        self.map_dir: Path | None = None  # where mental maps go (the run folder's mental_maps/), None: nowhere
+        self.maps_written = 0
+        self.seen: dict[str, np.ndarray] = {}  # item -> world point where the stream last saw it (odometry + depth)
+        # the robot's map of the lab: the fixed landmarks' footprints (the person moves: pixels find them)
+        self.footprints = {n: prop.rect for n, prop in lab.scene.layout.props.items() if n not in ("person", "floor")}
+        # the map's container insides (world boxes), and its fixed furniture as the search environment's boxes
+        self.insides = [p.inner() for p in lab.scene.layout.props.values() if p.inner() is not None]
+        self._furniture = None  # built at the first search
+        if stream is not None:  # the arm's joints say where the robot's own hand is (the sim's body is its kinematics)
+            body = lab.scene.robot
+            stream.own_hand = lambda: body.to_base(body.tcp())
+
+    def _write_map(self, tag: str) -> None:
+        """A mental map of the last channel: written for failing checks and search steps, the moments worth seeing."""
+        if self.map_dir is None or self.last is None or self.maps_written >= MAX_MAPS:
+            return
+        import cv2
+
+        self.map_dir.mkdir(parents=True, exist_ok=True)
+        image = mental_map(self.last.perception, self.last.V)
+        name = f"{self.maps_written:04d}-{tag}.png"
+        cv2.imwrite(str(self.map_dir / name), image[:, :, ::-1])
+        self.maps_written += 1
+
+    def new_state(self) -> None:
+        self.stream.reset()
+
+    def _pose(self) -> CameraPose:
+        k = self.lab.rig.camera.model.intrinsics
+        eye, fwd, up = self.lab.scene.robot.camera_in_base()
+        return CameraPose(k.fx, k.fy, k.cx, k.cy, eye, fwd, up)
+
+    def _capture(self, frames: int) -> None:
+        pose = self._pose()
+        for _ in range(frames):
+            shot = self.lab.rig.camera.read()
+            self.stream.push(shot.rgb, shot.depth, pose)
+
+    def _fill(self) -> None:
+        # a new frame every time, and enough to fill the buffer when the state (or the view) is new
+        pose = self._pose()
+        same_view = self.stream.pose is not None and same_pose(self.stream.pose, pose)
+        self._capture(max(1, self.stream.buffer - (len(self.stream.frames) if same_view else 0)))
+
+    def _remember(self, perception) -> None:
+        """Where each item in view is, in the world: the centre of its back-projected points, by the odometry."""
+        if perception is None:
+            return
+        body = self.lab.scene.robot
+        for name, obj in perception.objects.items():
+            if name not in LANDMARKS and name not in ("robothand", "hand") and obj.prob >= 0.5 and obj.geometry.has_points:
+                self.seen[name] = body.to_world(np.median(obj.geometry.points, axis=0))
+
+    def _look_point(self, focus: str, atoms: Sequence[Atom]) -> np.ndarray | None:
+        body = self.lab.scene.robot
+        if focus == "robothand":
+            return body.tcp()
+        if focus in self.seen:
+            return self.seen[focus]
+        if focus not in LANDMARKS:  # an item never seen: look at what the check puts it on or in
+            support = support_of(focus, atoms)
+            return None if support is None else self.lab.look_point(support)
+        return self.lab.look_point(focus)
+
+    def _move_head(self, pan: float, tilt: float) -> None:
+        """Through the pan-tilt driver, polled to the end (each poll is a slice of simulated time)."""
+        goal = self.lab.rig.head.move_to(pan, tilt)
+        for _ in range(1000):
+            if goal.poll().done:
+                break
+        self.lab.scene.sync()
+
+    def _aim(self, focus: str, atoms: Sequence[Atom]) -> bool:
+        """Point the head at ``focus`` (see :meth:`_look_point`); False when the robot does not know where that
+        is or the head already points there."""
+        body = self.lab.scene.robot
+        point = self._look_point(focus, atoms)
+        if point is None:
+            return False
+        lim = self.lab.rig.head.limits
+        pan, tilt = body.head_angles_to(point)
+        pan, tilt = float(np.clip(pan, lim.pan_min, lim.pan_max)), float(np.clip(tilt, lim.tilt_min, lim.tilt_max))
+        old_pan, old_tilt = body.head()
+        if abs(pan - old_pan) < AIM_TOLERANCE and abs(tilt - old_tilt) < AIM_TOLERANCE:
+            return False
+        self._move_head(pan, tilt)
+        return True
+
+    def channel(self, atoms: Sequence[Atom], expected: Sequence[bool] | None = None) -> Channel:
+        """Read the check in the current view; the atoms expected to hold (all, when not told) that do not
+        hold there are read again, each group in a view of what they are about (the own hand, a landmark,
+        the person), then the head turns back. What is expected absent and not in view counts as absent."""
+        self._fill()
+        first = self.stream.open_channel(atoms)
+        self._remember(first.perception)
+        values = dict(first.V)
+        wanted = [a for k, a in enumerate(atoms) if expected is None or expected[k]]
+        self._map_values(wanted, first.perception, values)
+        values.update(self._place_values(atoms, values, first.perception))
+        groups: dict[str, list[Atom]] = {}
+        for k, atom in enumerate(atoms):
+            focus = focus_of([atom], self.seen)
+            wanted = expected is None or expected[k]
+            if focus is not None and wanted and values.get(atom, 0.0) < 0.5 and not place.answers(atom, self.footprints):
+                groups.setdefault(focus, []).append(atom)
+        body = self.lab.scene.robot
+        saved = body.head()
+        try:
+            for focus, group in groups.items():
+                if self._aim(focus, atoms):
+                    self._fill()
+                    channel = self.stream.open_channel(group)
+                    self._remember(channel.perception)
+                    values.update(channel.V)
+                    self._map_values(group, channel.perception, values)
+        finally:
+            if max(abs(a - b) for a, b in zip(body.head(), saved)) > 1e-6:
+                self._move_head(*saved)
+        self.last = Channel(tuple(atoms), first.F, values, first.perception, first.timings_ms)
+        return self.last
+
+    def _map_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
+        """Inside(item, container) and On(item, surface) where the map has the container's inside or the surface's
+        supports: p(item) when the item's back-projected points (placed in the world by the odometry) lie in that
+        box or rest on that support (vexm_bt/robot/map_reads.py), else what the relation network read. The network
+        has few views of items in the open toolbox or on the floor to learn from; the points and the map say it
+        directly. Only ever raised, and only for the atoms given (a check passes the ones it expects to hold); never
+        On for an item whose box lies at the robot's hand (see :meth:`_held`)."""
+        if perception is None:
+            return
+        odo = self.lab.rig.base.odometry()
+        pose = (odo.x, odo.y, odo.theta)
+        for atom in atoms:
+            if atom.predicate not in ("inside", "on") or len(atom.args) != 2:
+                continue
+            item, where = atom.args
+            obj, prop = perception.objects.get(item), self.lab.scene.layout.props.get(where)
+            if obj is None or prop is None or not obj.geometry.has_points:
+                continue
+            if atom.predicate == "inside":
+                inner = prop.inner()
+                agrees = inner is not None and share_in_box(obj.geometry.points, pose, *inner) >= 0.5
+            else:
+                agrees = (rests_on(obj.geometry.points, pose, prop.supports()) and not self._in_a_container(obj, pose)
+                          and not self._held(atom, perception))
+            if agrees:
+                values[atom] = max(values.get(atom, 0.0), obj.prob)
+
+    def _in_a_container(self, obj, pose) -> bool:
+        return any(share_in_box(obj.geometry.points, pose, *inner) >= 0.5 for inner in self.insides)
+
+    def _place_values(self, atoms: Sequence[Atom], seen: dict[Atom, float], perception=None) -> dict[Atom, float]:
+        """The atoms about the robot's place, from the base's odometry and the map; for the floor the largest of
+        that, what the stream saw, and p(item) of an item in view resting on the floor within ``FLOOR_REACH``
+        (an item lying within reach makes the floor close too: picking it up needs no approach)."""
+        odo = self.lab.rig.base.odometry()
+        pose = (odo.x, odo.y, odo.theta)
+        out = {}
+        for atom in atoms:
+            if place.answers(atom, self.footprints):
+                p = place.probability(atom, pose, self.footprints)
+                if atom.args[1] == "floor":
+                    p = max(p, seen.get(atom, 0.0), self._item_on_floor_within_reach(perception, pose))
+                out[atom] = p
+        return out
+
+    def _item_on_floor_within_reach(self, perception, pose) -> float:
+        floor = self.lab.scene.layout.props.get("floor")
+        if perception is None or floor is None:
+            return 0.0
+        best = 0.0
+        for name, obj in perception.objects.items():
+            if name in LANDMARKS or name in ("robothand", "hand") or not obj.geometry.has_points:
+                continue
+            pts = obj.geometry.points
+            if (distance_to(pts, pose, pose[:2]) <= place.FLOOR_REACH and rests_on(pts, pose, floor.supports())
+                    and not self._in_a_container(obj, pose) and not self._held(Atom("on", (name, "floor")), perception)):
+                best = max(best, obj.prob)
+        return best
+
+    def sense(self, atoms: Sequence[Atom], expected: Sequence[bool] | None = None) -> list[float]:
+        values = self.channel(atoms, expected).V
+        out = [values.get(a, 0.0) for a in atoms]
+        if any(p < 0.5 for p in out):
+            self._write_map("check")
+        return out
+
+    def target_probability(self, target: str) -> float:
+        """p(target | phi) in a fresh view (a search step moved the camera), where the head points: a search step
+        looks, it does not turn the head to where the target was last seen (that is the check's re-aim)."""
+        atom = Atom("found", ("robot", target))
+        self._fill()
+        self.last = self.stream.open_channel([atom])
+        self._remember(self.last.perception)
+        p = self.last.V.get(atom, 0.0)
+        self._write_map(f"search-{target}")
+        return p
+
+    def policy_map(self, size: tuple[int, int], min_pixels: float = 30.0) -> np.ndarray:
+        """The search policy's observation in a fresh view, drawn as the environment it trained in draws it: the
+        fixed furniture and the floor from the robot's map, seen from the odometry's pose with the head's angles
+        (the box model the policy learned on: vexm_bt/search/camera.py), and the movable things from the visual
+        stream: items and the person in its stable boxes with p >= 0.5, linked to the drawn support the stream
+        puts them on or in. Drawing the whole map from the stream's boxes (furniture half-seen, misnamed or at
+        the wrong depth, low-probability boxes) found 57% of 37 fault-started lab searches against 100% with
+        the ground-truth boxes; the furniture is what the robot's map knows anyway."""
+        from vexm_bt.search.camera import BoxSet, CameraModel, look
+        from vexm_bt.vision.mental_map import CLASSES, Detection, Relation, render_mental_map
+
+        self._fill()
+        perception = self.stream.perceive()
+        if self._furniture is None:
+            from vexm_bt.search.scene import build_scene
+
+            box_scene = build_scene(self.lab.scene.layout)
+            fixed = {n: t for n, t in box_scene.things.items() if n in self.footprints}
+            self._furniture = (BoxSet.of(fixed), CameraModel(), box_scene.floor_extent)
+        boxes, camera, floor = self._furniture
+        odo, head = self.lab.rig.base.odometry(), self.lab.rig.head.state()
+        dets, names = [], []
+        for seen in look(boxes, camera, odo.x, odo.y, odo.theta, head.pan, head.tilt, floor):
+            if seen.pixels >= min_pixels and (seen.name in CLASSES or seen.name == "floor"):
+                dets.append(Detection(seen.name, seen.box, 1.0, seen.patch if seen.patch is not None else seen.depth))
+                names.append(seen.name)
+        movable = [n for n, o in perception.objects.items()
+                   if n in CLASSES and n not in self.footprints and n != "floor" and o.prob >= 0.5]
+        for n in movable:
+            o = perception.objects[n]
+            dets.append(Detection(n, o.box, 1.0, o.segment.depth_patch))
+            names.append(n)
+        supports = [Atom(pred, (n, where)) for n in movable for where in names if where not in movable
+                    for pred in ("on", "inside")]
+        values = self.stream.relations.probabilities(supports, perception) if supports else {}
+        self._map_values(supports, perception, values)
+        links = [Relation(a.predicate, names.index(a.args[0]), names.index(a.args[1])) for a, v in values.items() if v >= 0.5]
+        return render_mental_map(dets, links, size=size, reference=(camera.width, camera.height),
+                                 depth_range=(camera.min_depth, camera.max_depth))
+
+    @staticmethod
+    def _held(atom: Atom, perception) -> bool:
+        """Whether the atom is about an item that may be in the robot's hand: its box lies at the hand's (an item
+        the hand holds rests on nothing, and its box holds the floor or the table behind it: those points lie)."""
+        hand, item = perception.objects.get("robothand"), perception.objects.get(atom.args[0]) if atom.args else None
+        return hand is not None and item is not None and hand.prob >= 0.5 and at_hand(item.box, hand.box)
+
+    def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
+        """The probability of every sensed atom about ``names`` over the objects in view."""
+        self._fill()
+        perception = self.stream.perceive()
+        atoms = candidate_atoms(names, perception.objects)
+        out = self.stream.relations.probabilities(atoms, perception)
+        self._map_values(atoms, perception, out)
+        # where the robot stands is known in view or not: its place relative to every mapped landmark named, and
+        # to all of them and the floor when the robot itself is asked about (a repair then believes "on the floor"
+        # where it is close to nothing, as the ground truth says, and can plan an approach from there)
+        around = [*self.footprints, "floor"] if "robot" in names else names
+        mine = [Atom(pred, ("robot", n)) for n in around for pred in place.PLACE_PREDICATES]
+        out.update(self._place_values(mine, out, perception))  # it keeps the atoms place answers (mapped landmarks, the floor)
+        return out
