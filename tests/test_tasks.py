@@ -241,7 +241,7 @@ def off_topic_sentences(n: int, seed: int) -> list[str]:
     import random
 
     rng = random.Random(seed)
-    names = [p for names in tasks.KINDS.values() for phrases in names.values() for p in phrases.split(", ")]
+    names = [p for names in tasks.KINDS.values() for phrases in names.values() for p in phrases]
     out = []
     while len(out) < n:
         words = [rng.choice(OFF_TOPIC)] + rng.sample(FILLER, rng.randint(0, 3)) + [rng.choice(NOUNS + names)]

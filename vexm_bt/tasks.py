@@ -12,6 +12,7 @@ from sklearn.naive_bayes import MultinomialNB
 from sklearn.pipeline import Pipeline
 
 from vexm_bt.errors import TaskError
+from vexm_bt.planning.vocabulary import lab
 
 CLASSES = ("bring", "putaway")
 
@@ -21,36 +22,11 @@ CLASSES = ("bring", "putaway")
 # a sentence with no more evidence than a shared verb is refused, not guessed.
 MIN_PROBABILITY = 0.7
 
-# Canonical lab names (the PDDL objects) by kind, with the phrases that name them.
-KINDS = {
-    "item": {
-        "bottle": "bottle, water bottle, flask",
-        "cup": "cup, mug, coffee cup, coffee mug, teacup, tea cup",
-        "hammer": "hammer",
-        "spraybottle": "spray bottle, spraybottle, sprayer, spray, spray can, squirt bottle, atomizer",
-        "screwdriver": "screwdriver, screw driver",
-        "spanner": "spanner, wrench, monkey wrench",
-    },
-    "surface": {
-        "table": "table, desk, work table, worktable, workbench, bench",
-        "shelf": "shelf, shelves, shelving, bookcase, bookshelf, book shelf, rack",
-        "chair": "chair, seat, stool",
-        "floor": "floor, ground",
-    },
-    "container": {"toolbox": "toolbox, tool box, box, tool chest, toolkit, tool kit, tool case"},
-    "fixture": {
-        "door": "door, doorway",
-        "tvmonitor": "tvmonitor, tv monitor, tv, television, monitor, screen",
-    },
-    "agent": {
-        "robot": "robot",
-        "person": "person, me, her, him, them, us, user, visitor, guest, man, woman, lady, "
-        "gentleman, guy, operator, colleague, customer, human, someone, somebody, worker",
-    },
-}
+# Canonical lab names (the PDDL objects) by kind, with the phrases that name them: the lab's vocabulary.
+KINDS = lab().phrases
 KIND_OF = {name: kind for kind, names in KINDS.items() for name in names}
 PHRASES = {
-    tuple(phrase.split()): name for names in KINDS.values() for name, phrases in names.items() for phrase in phrases.split(", ")
+    tuple(phrase.split()): name for names in KINDS.values() for name, phrases in names.items() for phrase in phrases
 }
 ITEMS = sorted(KINDS["item"])
 

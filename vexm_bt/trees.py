@@ -220,9 +220,18 @@ def _path_value(node: yaml.Node, values: dict[str, str], path: Path) -> Path:
     return value if value.is_absolute() else (path.parent / value)
 
 
-def _resolve_params(top, given: dict[str, str], path: Path) -> dict[str, str]:
+def param_choices(path: str | Path) -> dict[str, tuple[str, ...]]:
+    """The parameters a tree file declares and the values each allows (empty where it lists no choices),
+    read without planning: what experiments and datasets draw their objects and sources from."""
+    path = Path(path)
+    top = _mapping(_compose(path, yamlfiles.NodeBudget()), path, "the tree file")
+    return {name: tuple(choices or ()) for name, (_, _, choices) in _param_specs(top, path).items()}
+
+
+def _param_specs(top, path: Path) -> dict[str, tuple[yaml.Node, str | None, list[str] | None]]:
+    """name -> (its key node, its default, its choices) of the ``params`` block, each field checked."""
     declared = _mapping(top["params"][1], path, "'params'") if "params" in top else {}
-    values: dict[str, str] = {}
+    specs = {}
     for name, (knode, vnode) in declared.items():
         spec = _mapping(vnode, path, f"parameter {name!r}") if isinstance(vnode, yaml.MappingNode) else None
         for key, (k, _) in (spec or {}).items():
@@ -244,6 +253,13 @@ def _resolve_params(top, given: dict[str, str], path: Path) -> dict[str, str]:
             if not isinstance(cnode, yaml.SequenceNode):
                 raise TreeError(f"choices of {name!r} must be a list", source=str(path), line=_line(cnode), fix="write [a, b]")
             choices = [_raw_scalar(c, path) for c in cnode.value]
+        specs[name] = (knode, default, choices)
+    return specs
+
+
+def _resolve_params(top, given: dict[str, str], path: Path) -> dict[str, str]:
+    values: dict[str, str] = {}
+    for name, (knode, default, choices) in _param_specs(top, path).items():
         value = given.get(name, default)
         if value is None:
             raise TreeError(

@@ -74,14 +74,16 @@ def _check_latency(runs: int, seed: int, models_dir) -> dict:
     from pathlib import Path
 
     from vexm_bt import cli
+    from vexm_bt.includes import PROJECT_TREES
+    from vexm_bt.trees import param_choices
 
-    objects = ("spraybottle", "screwdriver", "hammer", "cup")
+    objects = param_choices(PROJECT_TREES / "bring_object.yaml")["object"]
     sense, ok = [], 0
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(runs):
             folder = Path(tmp) / f"r{k}"
-            argv = ["run", str(Path(__file__).resolve().parents[2] / "trees" / "bring_object.yaml"), "--param",
-                    f"object={objects[k % 4]}", "--world", "sim", "--checks", "vision", "--seed", str(seed + k), "--rate", "0",
+            argv = ["run", str(PROJECT_TREES / "bring_object.yaml"), "--param",
+                    f"object={objects[k % len(objects)]}", "--world", "sim", "--checks", "vision", "--seed", str(seed + k), "--rate", "0",
                     "--quiet", "--log", str(folder)]
             if models_dir:
                 argv += ["--models", str(models_dir)]

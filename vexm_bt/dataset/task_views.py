@@ -23,13 +23,10 @@ from vexm_bt.run.config import RunConfig
 from vexm_bt.sim.faults import KINDS
 from vexm_bt.sim.render import sensor_depth
 from vexm_bt.sim.truth import Truth
+from vexm_bt.trees import param_choices
 from vexm_bt.worlds.check_focus import LANDMARKS, focus_of
 
-TASKS = {  # tree -> the objects its parameter allows
-    "bring_object": ("spraybottle", "screwdriver", "hammer", "cup"),
-    "put_away": ("screwdriver", "hammer", "spanner"),
-}
-SOURCES = ("table", "shelf")
+TASKS = ("bring_object", "put_away")  # trees/ files; their objects and sources are their parameters' choices
 FAULTY_SHARE = 0.6  # of the runs have every fault kind armed at FAULT_P: the views after a fault are the ones that matter most
 FAULT_P = 0.3
 FOCI_PER_CHECK = 2  # re-aimed views per check at most (besides the view the check reads first)
@@ -90,9 +87,10 @@ class CheckViewRecorder:
 
 def _episode_config(rng: np.random.Generator, folder: str) -> RunConfig:
     tree = str(rng.choice(sorted(TASKS)))
-    obj = str(rng.choice(TASKS[tree]))
+    choices = param_choices(PROJECT_TREES / f"{tree}.yaml")
+    obj = str(rng.choice(choices["object"]))
     faults = ",".join(f"{k}:{FAULT_P}" for k in KINDS) if rng.random() < FAULTY_SHARE else ""
-    return RunConfig(tree=str(PROJECT_TREES / f"{tree}.yaml"), param=(f"object={obj}", f"source={rng.choice(SOURCES)}"),
+    return RunConfig(tree=str(PROJECT_TREES / f"{tree}.yaml"), param=(f"object={obj}", f"source={rng.choice(choices['source'])}"),
                      world="sim", checks="oracle", search="scan", seed=int(rng.integers(2**31)), rate=0.0, log=folder,
                      faults=faults)
 

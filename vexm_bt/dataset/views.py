@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from vexm_bt.atoms import Atom
-from vexm_bt.sim import props
+from vexm_bt.planning.vocabulary import lab
 from vexm_bt.sim import robot as rb
 from vexm_bt.sim.drivers import SimArm
 from vexm_bt.sim.geometry import wrap
@@ -25,8 +25,8 @@ VIEWS_PER_SCENE = 4  # images taken in one scene before a new one is built
 # share of viewpoints that face a free item from where a task would stand (0.6-1.4 m): the items are
 # what the checks ask about, and a view of the whole room shows them at a few pixels
 ITEM_VIEW_SHARE = 0.4
-ITEM_CLASSES = tuple(props.ITEMS)
-LANDMARK_CLASSES = ("table", "shelf", "chair", "toolbox", "door", "tvmonitor", "floor")
+ITEM_CLASSES = lab().items
+LANDMARK_CLASSES = lab().landmarks
 CATEGORIES: list[dict] = (
     [{"id": i + 1, "name": n, "supercategory": "item"} for i, n in enumerate(ITEM_CLASSES)]
     + [{"id": len(ITEM_CLASSES) + i + 1, "name": n, "supercategory": "landmark"} for i, n in enumerate(LANDMARK_CLASSES)]

@@ -13,6 +13,7 @@ episode runs again, so an experiment killed mid-way ends with every episode exac
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -22,12 +23,21 @@ from pathlib import Path
 from typing import Any
 
 from vexm_bt.errors import VexmError
+from vexm_bt.experiment.episode import TREES
 from vexm_bt.experiment.faults import armed_kinds, spec_text
 from vexm_bt.experiment.results import aggregate, append_result, read_results
 
-TASKS = {"bring": ("spraybottle", "screwdriver", "hammer", "cup"), "putaway": ("screwdriver", "hammer", "spanner")}
-SOURCES = ("table", "shelf")
+TASKS = tuple(TREES)  # each task's objects and sources are its tree's parameter choices (task_choices)
 CHECKS = ("vision", "oracle")
+
+
+@functools.cache
+def task_choices(task: str) -> dict[str, tuple[str, ...]]:
+    """The objects and sources a task's tree allows (its ``object`` and ``source`` parameters' choices)."""
+    from vexm_bt.trees import param_choices
+
+    return param_choices(TREES[task])
+
 SEARCHES = ("scan", "policy")
 CONFIG = "experiment.json"
 EPISODES = "episodes"
@@ -66,13 +76,14 @@ class ExperimentConfig:
 
 def plan_episodes(config: ExperimentConfig) -> list[dict[str, Any]]:
     """Every episode of the experiment: index, id, object, source, seed, armed fault kinds."""
-    objects = TASKS[config.task]
+    choices = task_choices(config.task)
+    objects, sources = choices["object"], choices["source"]
     lo, hi = config.seeds
     armed = armed_kinds(config.faults, config.episodes, lo)
     out = []
     for i in range(config.episodes):
         obj = objects[i % len(objects)]
-        source = SOURCES[(i % len(objects) + i // len(objects)) % len(SOURCES)]  # flips each round of objects
+        source = sources[(i % len(objects) + i // len(objects)) % len(sources)]  # flips each round of objects
         seed = lo + i % (hi - lo)
         out.append({"index": i, "id": f"{i:04d}-{obj}-{source}-s{seed}", "object": obj, "source": source, "seed": seed,
                     "faults": armed[i]})

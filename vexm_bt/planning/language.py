@@ -32,6 +32,8 @@ class Language:
     source: str | None = None
     internal: frozenset[str] = frozenset()
     actions: dict[str, ActionInfo] = dataclasses.field(default_factory=dict)
+    objects: dict[str, dict[str, tuple[str, ...]]] = dataclasses.field(default_factory=dict)  # type -> name -> phrases
+    openable: tuple[str, ...] = ()  # landmarks that open and close
 
     @property
     def declared(self) -> bool:
@@ -45,30 +47,21 @@ class Language:
         return self.actions.get(name, ActionInfo(ActionKind.SUPPLY))
 
 
+KEYS = ("predicates", "actions", "objects", "openable")
+
+
 def language_path_for(domain_path: Path) -> Path:
     return Path(domain_path).with_name("language.yaml")
 
 
-def load_language(domain_path: Path, predicates: set[str], actions: dict[str, list[str]]) -> Language:
-    """Read the language file beside ``domain_path``; validate it against the domain."""
+def load_language(domain_path: Path, predicates: set[str], actions: dict[str, list[str]],
+                  types: set[str] | None = None) -> Language:
+    """Read the language file beside ``domain_path``; validate it against the domain (its object types too,
+    where ``types`` gives them)."""
     path = language_path_for(domain_path)
     if not path.exists():
         return Language()
-    try:
-        data = yamlfiles.load(textfiles.read_text(path, "language file"), str(path)) or {}
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise VexmError(
-            f"invalid YAML: {getattr(exc, 'problem', exc)}",
-            source=str(path),
-            line=mark.line + 1 if mark else None,
-            fix="check indentation and quoting",
-        ) from None
-    if not isinstance(data, dict):
-        raise VexmError("expected a mapping with keys 'predicates' and 'actions'", source=str(path))
-    unknown_keys = set(data) - {"predicates", "actions"}
-    if unknown_keys:
-        raise VexmError(f"unknown key {sorted(unknown_keys)[0]!r}", source=str(path), fix="use 'predicates' and 'actions'")
+    data = _read(path)
     internal = set()
     for name, role in _mapping(data.get("predicates"), "'predicates'", path).items():
         name = str(name).lower()
@@ -101,7 +94,56 @@ def load_language(domain_path: Path, predicates: set[str], actions: dict[str, li
                             fix='write fault: ["(not (holding ?r ?x))", ...]')
         fault = tuple(_fault_literal(text, name, predicates, actions[name], path) for text in faults)
         infos[name] = ActionInfo(kind, primal, fault)
-    return Language(str(path), frozenset(internal), infos)
+    objects, openable = _objects(data, path, types)
+    return Language(str(path), frozenset(internal), infos, objects, openable)
+
+
+def _read(path: Path) -> dict:
+    """The language file as a mapping with only known keys; one line naming the file otherwise."""
+    try:
+        data = yamlfiles.load(textfiles.read_text(path, "language file"), str(path)) or {}
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        raise VexmError(
+            f"invalid YAML: {getattr(exc, 'problem', exc)}",
+            source=str(path),
+            line=mark.line + 1 if mark else None,
+            fix="check indentation and quoting",
+        ) from None
+    if not isinstance(data, dict):
+        raise VexmError("expected a mapping with keys 'predicates' and 'actions'", source=str(path))
+    unknown_keys = set(data) - set(KEYS)
+    if unknown_keys:
+        raise VexmError(f"unknown key {sorted(unknown_keys)[0]!r}", source=str(path), fix=f"use {', '.join(map(repr, KEYS))}")
+    return data
+
+
+def read_objects(path: Path, types: set[str] | None = None) -> tuple[dict[str, dict[str, tuple[str, ...]]], tuple[str, ...]]:
+    """The ``objects`` (type -> name -> phrases) and ``openable`` sections of a language file, without the domain
+    (what the lab's vocabulary needs at import time; ``load_language`` reads them with the domain's types)."""
+    return _objects(_read(Path(path)), Path(path), types)
+
+
+def _objects(data: dict, path: Path, types: set[str] | None):
+    objects: dict[str, dict[str, tuple[str, ...]]] = {}
+    seen: dict[str, str] = {}
+    for kind, names in _mapping(data.get("objects"), "'objects'", path).items():
+        kind = str(kind).lower()
+        if types is not None and kind not in types:
+            raise VexmError(f"objects: {kind!r} is not a type of the domain", source=str(path), fix=f"use one of {sorted(types)}")
+        objects[kind] = {}
+        for name, phrases in _mapping(names, f"objects of type {kind!r}", path).items():
+            name = str(name).lower()
+            if name in seen:
+                raise VexmError(f"object {name!r} is listed under {seen[name]!r} and {kind!r}", source=str(path), fix="keep one")
+            if not isinstance(phrases, str) or not phrases.strip():
+                raise VexmError(f"object {name!r}: its phrases must be a text", source=str(path), fix=f"write {name}: {name}, another name")
+            seen[name] = kind
+            objects[kind][name] = tuple(" ".join(ph.lower().split()) for ph in phrases.split(",") if ph.strip())
+    openable = data.get("openable") or []
+    if not isinstance(openable, list) or any(str(n).lower() not in seen for n in openable):
+        raise VexmError("openable must list objects named under 'objects'", source=str(path), fix="write openable: [toolbox, door]")
+    return objects, tuple(str(n).lower() for n in openable)
 
 
 def _mapping(value, what: str, path: Path) -> dict:

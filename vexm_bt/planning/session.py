@@ -50,7 +50,8 @@ class PlanningSession:
             self.actions = {a.name: a for a in self.problem.actions}
             self.fluents = {f.name: f for f in self.problem.fluents if f.type.is_bool_type()}
             self.language: Language = load_language(
-                self.domain_path, set(self.fluents), {a.name: [f"?{p.name}" for p in a.parameters] for a in self.actions.values()}
+                self.domain_path, set(self.fluents), {a.name: [f"?{p.name}" for p in a.parameters] for a in self.actions.values()},
+                types={t.name for t in self.problem.user_types},
             )
             self.objects = {o.name: o for o in self.problem.all_objects}
             self.initial_state = pddl.initial_atoms(self.problem)

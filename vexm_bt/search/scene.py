@@ -15,12 +15,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from vexm_bt.errors import VexmError
+from vexm_bt.planning.vocabulary import lab
 from vexm_bt.sim.geometry import Rect, rect_overlap
 from vexm_bt.sim.layout import ItemPlan, Layout, Prop, load_description, make_layout
 from vexm_bt.sim.robot import HALF_LENGTH, HALF_WIDTH
 from vexm_bt.sim.shapes import Part, parts_extent
 
-ITEM_CLASSES = ("spraybottle", "screwdriver", "hammer", "cup", "bottle", "spanner")
+ITEM_CLASSES = lab().items
 SOURCES = ("table", "shelf")  # where the lab's items are fetched from
 LAYOUT_TRIES = 40  # a seed whose arrangement fails is replaced by derived seeds, this many at most
 

@@ -21,6 +21,7 @@ import yaml
 
 from vexm_bt.atoms import Atom
 from vexm_bt.errors import VexmError
+from vexm_bt.planning.vocabulary import LANDMARK_TYPES, lab
 from vexm_bt.sim import props
 from vexm_bt.sim.geometry import Rect, rect_overlap, wrap
 from vexm_bt.sim.props import PropSpec
@@ -30,8 +31,7 @@ from vexm_bt.sim.spatial import behind, left_of, under, view_of
 
 DEFAULT_SCENE = Path(__file__).resolve().parents[2] / "scenes" / "lab.yaml"
 
-KINDS = {"table": "surface", "shelf": "surface", "chair": "surface", "floor": "surface",
-         "toolbox": "container", "door": "fixture", "tvmonitor": "fixture", "person": "human"}
+KINDS = {name: kind for kind in LANDMARK_TYPES for name in lab().of_type(kind)} | {"person": "human"}  # prop -> its domain type
 _SIDES = {"-y": (0.0, -1.0), "+y": (0.0, 1.0), "+x": (1.0, 0.0), "-x": (-1.0, 0.0)}
 
 

@@ -24,6 +24,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from vexm_bt.atoms import Atom
+from vexm_bt.planning.vocabulary import lab
 from vexm_bt.robot.place import CLOSE, FACING, FACING_RANGE, FLOOR_REACH  # the robot's place checks read the same thresholds
 from vexm_bt.sim import props
 from vexm_bt.sim.geometry import wrap
@@ -35,12 +36,12 @@ HANDS_CLOSE = 0.25  # m, robot grasp point to the person's hand
 ITEM_CLOSE = 0.3  # m, between the centres of two items
 REST_GAP = 0.03  # m, between an item's bottom and the surface it rests on
 
-SURFACES = ("table", "shelf", "chair", "floor")
-CONTAINERS = ("toolbox",)
-FIXTURES = ("door", "tvmonitor")
+SURFACES = lab().surfaces
+CONTAINERS = lab().containers
+FIXTURES = lab().of_type("fixture")
 AGENTS = ("robot", "person")
 EFFECTORS = {"robot": "robothand", "person": "hand"}
-OPENABLE = ("toolbox", "door")
+OPENABLE = lab().openable
 SENSED = ("closeto", "found", "free", "holding", "inside", "on", "infront", "left", "right", "under", "behind", "clear", "empty")
 
 

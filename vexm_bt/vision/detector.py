@@ -33,10 +33,12 @@ from torchvision.ops import MultiScaleRoIAlign, batched_nms
 from torchvision.ops import boxes as box_ops
 from torchvision.ops.feature_pyramid_network import FeaturePyramidNetwork
 
+from vexm_bt.planning.vocabulary import lab
+
 # what each model detects (index 0 is the background); the dataset's category names
+# (a trained model keeps the classes it was trained on in its manifest; they are checked against these at load)
 OBJECT_CLASSES: tuple[str, ...] = (
-    "spraybottle", "screwdriver", "hammer", "cup", "bottle", "spanner",
-    "table", "shelf", "chair", "toolbox", "door", "tvmonitor", "floor", "person",
+    *lab().items, *lab().landmarks, "person",
     "distractor",  # things the language does not name: learned so they are not taken for a cup or a bottle
 )
 HAND_CLASSES: tuple[str, ...] = ("robothand_empty", "robothand_holding", "hand_empty", "hand_holding")

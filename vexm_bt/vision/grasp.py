@@ -34,8 +34,9 @@ from pathlib import Path
 import numpy as np
 
 from vexm_bt.errors import ModelFileError, VexmError
+from vexm_bt.planning.vocabulary import lab
 
-CLASSES = ("empty", "spraybottle", "screwdriver", "hammer", "cup", "bottle", "spanner")
+CLASSES = ("empty", *lab().items)
 CLOSE = "hand_close"  # the second output: the person's hand is at the gripper (closeto(robothand, hand))
 HOLDS = "hand_holds"  # the third: that hand holds an item (holding(person, x)); learned on views where it is close
 CLOSE_ATOM = "(closeto robothand hand)"

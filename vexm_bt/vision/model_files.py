@@ -88,12 +88,26 @@ def _fill(module, state: dict, prefix: str, path: Path, kind: str) -> None:
                              fix=f"rebuild it with: {REBUILD[kind]}") from None
 
 
+def check_classes(manifest: dict, path: Path, kind: str) -> None:
+    """A detector's classes (its manifest's, in its own order) must be the ones the language names now: a
+    model trained before an object was added or renamed would answer for the wrong things."""
+    from vexm_bt.vision.detector import HAND_CLASSES, OBJECT_CLASSES
+
+    expected = set(OBJECT_CLASSES if kind == "objects" else HAND_CLASSES)
+    got = manifest.get("classes")
+    if not isinstance(got, list) or set(got) != expected or len(got) != len(expected):
+        extra, missing = sorted(set(got or ()) - expected), sorted(expected - set(got or ()))
+        raise ModelFileError(f"was trained on other classes than the lab's language names (extra {extra}, missing {missing})",
+                             source=str(path), fix=f"retrain it with: {REBUILD[kind]}")
+
+
 def load_objects(models_dir: Path | None = None):
     """(backbone, objects heads, manifest), in eval mode; raises ModelFileError for a missing, corrupt or mismatched file."""
     from vexm_bt.vision.detector import TEST_PROPOSALS, Backbone, DetectorHeads
 
     path = Path(models_dir or MODELS_DIR) / WEIGHTS["objects"]
     state, manifest = _read(path, "objects")
+    check_classes(manifest, path, "objects")
     backbone = Backbone()
     heads = DetectorHeads(tuple(manifest.get("classes", ())), channels=backbone.out_channels, proposals_test=TEST_PROPOSALS["objects"])
     _fill(backbone, state, "backbone.", path, "objects")
@@ -112,6 +126,7 @@ def load_hands(models_dir: Path | None = None, objects_manifest: dict | None = N
     if manifest.get("backbone_sha256") != objects_sha:
         raise ModelFileError(f"was trained on another backbone than {WEIGHTS['objects']}'s", source=str(path),
                              fix="retrain it with: vexm train hands")
+    check_classes(manifest, path, "hands")
     heads = DetectorHeads(tuple(manifest.get("classes", ())), channels=channels or FEATURE_CHANNELS,
                           proposals_test=TEST_PROPOSALS["hands"])
     _fill(heads, state, "heads.", path, "hands")

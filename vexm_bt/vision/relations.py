@@ -31,6 +31,7 @@ import numpy as np
 
 from vexm_bt.atoms import Atom
 from vexm_bt.errors import ModelFileError
+from vexm_bt.planning.vocabulary import lab
 from vexm_bt.vision.geometry import pair_features, unary_features
 from vexm_bt.vision.grasp import CLOSE, HOLDS, at_hand, holding_probability
 from vexm_bt.vision.mental_map import CLASSES
@@ -220,10 +221,10 @@ class RelationModel:
         return out
 
 
-ITEMS = ("spraybottle", "screwdriver", "hammer", "cup", "bottle", "spanner")
-SURFACES = ("table", "shelf", "chair", "floor")
-CONTAINERS = ("toolbox",)
-OPENABLE = ("toolbox", "door")
+ITEMS = lab().items
+SURFACES = lab().surfaces
+CONTAINERS = lab().containers
+OPENABLE = lab().openable
 
 
 def _person_hand_at_gripper(atom: Atom, p) -> float | None:

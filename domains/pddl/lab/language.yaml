@@ -64,3 +64,33 @@ actions:
     kind: supply
     primal: "?d"
     fault: ["(not (clear ?d))"]
+
+# objects: the lab's things by their domain type, each with the phrases that name it in a task
+# sentence. Every list the code keeps of the lab's objects is read from here: the task
+# classifier's names, the detector's classes (their order is its class order for training; a
+# trained model keeps its own in its manifest and is checked against these at load), the
+# relations' roles, the simulator's truth and datasets, the search scene. The order within a type
+# matters only for new training runs.
+# openable: the landmarks that open and close (a lid, a doorway): what (clear ?l) is about.
+objects:
+  item:
+    spraybottle: spray bottle, spraybottle, sprayer, spray, spray can, squirt bottle, atomizer
+    screwdriver: screwdriver, screw driver
+    hammer: hammer
+    cup: cup, mug, coffee cup, coffee mug, teacup, tea cup
+    bottle: bottle, water bottle, flask
+    spanner: spanner, wrench, monkey wrench
+  surface:
+    table: table, desk, work table, worktable, workbench, bench
+    shelf: shelf, shelves, shelving, bookcase, bookshelf, book shelf, rack
+    chair: chair, seat, stool
+    floor: floor, ground
+  container:
+    toolbox: toolbox, tool box, box, tool chest, toolkit, tool kit, tool case
+  fixture:
+    door: door, doorway
+    tvmonitor: tvmonitor, tv monitor, tv, television, monitor, screen
+  agent:
+    robot: robot
+    person: person, me, her, him, them, us, user, visitor, guest, man, woman, lady, gentleman, guy, operator, colleague, customer, human, someone, somebody, worker
+openable: [toolbox, door]
