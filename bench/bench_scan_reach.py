@@ -39,13 +39,13 @@ def run(seeds: int, drops: int, budget: int) -> dict:
     from vexm_bt.atoms import Atom
     from vexm_bt.robot.search import LOW_TILT
     from vexm_bt.worlds import sim_scan as sim_search
-    from vexm_bt.worlds.sim import SimWorld
+    from vexm_bt.worlds.sim import SimConfig, SimWorld
 
     sweeps = {"baseline_-40": sweep_with_low_tilt(math.radians(-40)), "low_tilt_-47": sweep_with_low_tilt(LOW_TILT)}
     rows = []
     for seed in range(seeds):
         rng = np.random.default_rng(10_000 + seed)
-        world = SimWorld(seed, checks="oracle")
+        world = SimWorld(SimConfig(seed=seed, checks="oracle"))
         scene, body = world.scene, world.scene.robot
         start = (body.x, body.y, body.yaw, *body.head())
         item = sorted(scene.items)[0]

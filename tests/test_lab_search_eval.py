@@ -90,9 +90,9 @@ def test_summary_spl_and_false_finds():
 @pytest.mark.parametrize("kind", ["fell", "person_moved"])
 def test_a_drawn_start_is_replayed_in_the_lab(kind):
     from vexm_bt.search.camera import CameraModel
-    from vexm_bt.worlds.sim import SimWorld
+    from vexm_bt.worlds.sim import SimConfig, SimWorld
 
-    drawn = lab_eval.draw_start(lambda: SimWorld(3001, checks="oracle", search="scan"), kind, np.random.default_rng(5), CameraModel())
+    drawn = lab_eval.draw_start(lambda: SimWorld(SimConfig(seed=3001, checks="oracle", search="scan")), kind, np.random.default_rng(5), CameraModel())
     assert drawn is not None
     world, start = drawn
     try:

@@ -15,13 +15,13 @@ from vexm_bt.atoms import Atom  # noqa: E402
 from vexm_bt.vision.geometry import ObjectGeometry  # noqa: E402
 from vexm_bt.vision.grasp import CLASSES, CLOSE  # noqa: E402
 from vexm_bt.vision.perception import PerceivedObject  # noqa: E402
-from vexm_bt.worlds.sim import SimWorld  # noqa: E402
+from vexm_bt.worlds.sim import SimConfig, SimWorld  # noqa: E402
 from vexm_bt.worlds.sim_vision import VisionChecks  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def lab():
-    world = SimWorld(0, checks="oracle", search="scan")
+    world = SimWorld(SimConfig(seed=0, checks="oracle", search="scan"))
     yield world.lab
     world.close()
 

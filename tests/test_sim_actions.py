@@ -19,7 +19,7 @@ from tests.lab_problems import init_of  # noqa: E402
 from vexm_bt.atoms import Atom, Literal  # noqa: E402
 from vexm_bt.drivers.goals import GoalStatus  # noqa: E402
 from vexm_bt.planning.steps import ActionKind, Step  # noqa: E402
-from vexm_bt.worlds.sim import SimWorld  # noqa: E402
+from vexm_bt.worlds.sim import SimConfig, SimWorld  # noqa: E402
 
 LAB = Path(__file__).resolve().parents[1] / "domains" / "pddl" / "lab"
 R, H = "robot", "robothand"
@@ -102,7 +102,7 @@ EVERY_ACTION = [
 
 @pytest.mark.parametrize("seed", [3, 8])
 def test_every_action_has_its_pddl_effects(seed):
-    world = SimWorld(seed, init_of("putaway-screwdriver-table"), checks="oracle")
+    world = SimWorld(SimConfig(seed=seed, checks="oracle"), init_of("putaway-screwdriver-table"))
     scene = world.scene
     try:
         assert {s.action for s in EVERY_ACTION} == set(ACTIONS)
@@ -129,7 +129,7 @@ def test_a_bring_task_runs_quickly_step_by_step():
             step("raise-arm", R, H, "person", "hand"), step("hand-over", R, H, "spraybottle", "person", "hand"),
             step("lower-arm", R, H, "person", "hand")]
     t0 = time.perf_counter()
-    world = SimWorld(0, init_of("bring-spraybottle-table"), checks="oracle")
+    world = SimWorld(SimConfig(seed=0, checks="oracle"), init_of("bring-spraybottle-table"))
     try:
         polls = [run(world, s) for s in plan]
         assert world.sense([Atom("holding", ("person", "spraybottle")), Atom("free", (R, H))]) == [1.0, 1.0]
@@ -140,7 +140,7 @@ def test_a_bring_task_runs_quickly_step_by_step():
 
 
 def test_actions_act_on_the_world_as_it_is():
-    world = SimWorld(1, init_of("bring-cup-table"), checks="oracle")
+    world = SimWorld(SimConfig(seed=1, checks="oracle"), init_of("bring-cup-table"))
     try:
         # grasping what is not in view fails, and says so; so does grasping what is in view but far
         for what, where, why in (("hammer", "shelf", "not in view"), ("cup", "table", "out of the arm's reach")):
@@ -160,7 +160,7 @@ def test_actions_act_on_the_world_as_it_is():
 
 
 def test_a_goal_can_be_cancelled_mid_way():
-    world = SimWorld(2, init_of("bring-cup-table"), checks="oracle")
+    world = SimWorld(SimConfig(seed=2, checks="oracle"), init_of("bring-cup-table"))
     try:
         handle = world.start(step("approach", R, "door", "shelf"))
         handle.poll()

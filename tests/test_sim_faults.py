@@ -12,7 +12,7 @@ from vexm_bt.drivers.goals import GoalStatus  # noqa: E402
 from vexm_bt.errors import VexmError  # noqa: E402
 from vexm_bt.planning.steps import ActionKind, Step  # noqa: E402
 from vexm_bt.sim.faults import FaultInjector, parse_faults  # noqa: E402
-from vexm_bt.worlds.sim import SimWorld  # noqa: E402
+from vexm_bt.worlds.sim import SimConfig, SimWorld  # noqa: E402
 
 R, H = "robot", "robothand"
 
@@ -45,7 +45,7 @@ CASES = {
 @pytest.mark.parametrize("kind", sorted(CASES))
 def test_each_fault_fires_changes_the_truth_and_is_recorded(kind):
     steps, hit, changes = CASES[kind]
-    world = SimWorld(4, init_of("bring-cup-table"), faults=f"{kind}:1.0", checks="oracle")
+    world = SimWorld(SimConfig(seed=4, faults=f"{kind}:1.0", checks="oracle"), init_of("bring-cup-table"))
     try:
         for s in steps:
             assert run(world, *s) is GoalStatus.SUCCEEDED, s
@@ -75,7 +75,7 @@ def test_faults_are_seeded_and_only_hit_their_actions():
 
 
 def test_no_faults_without_a_spec():
-    world = SimWorld(4, init_of("bring-cup-table"), checks="oracle")
+    world = SimWorld(SimConfig(seed=4, checks="oracle"), init_of("bring-cup-table"))
     try:
         for s in GRASP_CUP:
             assert run(world, *s) is GoalStatus.SUCCEEDED
@@ -92,12 +92,12 @@ def test_bad_fault_spec_names_the_part_and_the_kinds(spec, bad):
     text = str(err.value)
     assert bad in text and all(k in text for k in ("grasp_slip", "place_miss", "base_short", "base_turned", "person_moved"))
     with pytest.raises(VexmError, match="person_moved"):
-        SimWorld(0, faults="teleport:1", checks="oracle")  # the kinds are listed, and nothing is built first
+        SimWorld(SimConfig(seed=0, faults="teleport:1", checks="oracle"))  # the kinds are listed, and nothing is built first
 
 
 def test_bad_checks_are_refused():
     with pytest.raises(VexmError, match="oracle"):
-        SimWorld(0, checks="crystal-ball")
+        SimWorld(SimConfig(seed=0, checks="crystal-ball"))
 
 
 # ------------------------------------------------------------------ recovering a dropped thing
@@ -138,7 +138,7 @@ def test_a_dropped_spanner_is_picked_up_off_the_floor_without_an_approach(kind):
     # regression: the flat spanner's grasp point on the floor (5 mm up) lay below the arm's workspace floor,
     # so with (closeto robot floor) holding every repair grasp failed "out of the arm's reach"
     seed, before, faulted = SPANNER_DROPS[kind]
-    world = SimWorld(seed, init_of("putaway-spanner-table"), checks="oracle")
+    world = SimWorld(SimConfig(seed=seed, checks="oracle"), init_of("putaway-spanner-table"))
     try:
         for s in before:
             assert run_step(world, *s) == (GoalStatus.SUCCEEDED, ""), s
@@ -167,7 +167,7 @@ def test_a_dropped_item_lands_where_a_grasp_picks_it_up(item):
     from vexm_bt.sim.drivers import TOP_PITCHES
     from vexm_bt.sim.lab import SIDEWAYS, STEP_CLOSER, ActionGoal
 
-    world = SimWorld(2, init_of(f"putaway-{item}-table"), checks="oracle")
+    world = SimWorld(SimConfig(seed=2, checks="oracle"), init_of(f"putaway-{item}-table"))
     lab, body = world.lab, world.scene.robot
     try:
         for where in ("table", "toolbox", "shelf"):
@@ -190,7 +190,7 @@ def test_a_put_steps_back_in_when_the_hand_no_longer_reaches_the_box():
 
     from vexm_bt.sim.drivers import TOP_PITCHES
 
-    world = SimWorld(3, init_of("putaway-spanner-table"), checks="oracle")
+    world = SimWorld(SimConfig(seed=3, checks="oracle"), init_of("putaway-spanner-table"))
     lab, body = world.lab, world.scene.robot
     try:
         for s in [*SPANNER_TO_TABLE, ("grasp", R, H, "spanner", "table"), ("approach", R, "table", "toolbox")]:

@@ -21,7 +21,7 @@ from vexm_bt.search.env import ACTIONS, SearchEnv  # noqa: E402
 from vexm_bt.sim.geometry import wrap  # noqa: E402
 from vexm_bt.vision.mental_map import CLASSES, PALETTE, brightness, class_index  # noqa: E402
 from vexm_bt.worlds import sim_policy as policy_search  # noqa: E402
-from vexm_bt.worlds.sim import SimWorld  # noqa: E402
+from vexm_bt.worlds.sim import SimConfig, SimWorld  # noqa: E402
 from vexm_bt.worlds.sim_policy import PolicySearch, observation  # noqa: E402
 from vexm_bt.worlds.sim_scan import ScanSearch  # noqa: E402
 
@@ -42,7 +42,7 @@ def drop(world: SimWorld, obj: str, source: str) -> None:
     ("putaway-spanner-table", "spanner", "table", 3),
 ])
 def test_policy_finds_a_dropped_object_within_the_budget(problem, obj, source, seed):
-    world = SimWorld(seed, init_of(problem), faults="grasp_slip:1.0", search="policy", checks="oracle")
+    world = SimWorld(SimConfig(seed=seed, faults="grasp_slip:1.0", search="policy", checks="oracle"), init_of(problem))
     try:
         drop(world, obj, source)
         search = world.search(obj, 30)
@@ -78,7 +78,7 @@ class Scripted:
 
 
 def test_observation_is_what_the_environment_gives_and_actions_move_by_the_env_quantities():
-    world = SimWorld(0, init_of("putaway-spanner-table") + [Atom("inside", ("screwdriver", "toolbox"))], search="scan", checks="oracle")
+    world = SimWorld(SimConfig(seed=0, search="scan", checks="oracle"), init_of("putaway-spanner-table") + [Atom("inside", ("screwdriver", "toolbox"))])
     try:
         body, lab = world.scene.robot, world.lab
         names = ["look-left", "look-up", "look-right", "look-down", "turn-left", "turn-right", "move-backward", "move-forward"]
@@ -111,7 +111,7 @@ def test_observation_is_what_the_environment_gives_and_actions_move_by_the_env_q
 
 
 def test_limits_and_obstacles_stop_an_action_and_the_budget_ends_the_search(monkeypatch):
-    world = SimWorld(1, init_of("putaway-spanner-table") + [Atom("inside", ("screwdriver", "toolbox"))], search="scan", checks="oracle")
+    world = SimWorld(SimConfig(seed=1, search="scan", checks="oracle"), init_of("putaway-spanner-table") + [Atom("inside", ("screwdriver", "toolbox"))])
     try:
         body, lab = world.scene.robot, world.lab
         lim = world.rig.head.limits
@@ -132,7 +132,7 @@ def test_limits_and_obstacles_stop_an_action_and_the_budget_ends_the_search(monk
 
 
 def test_the_map_shows_the_ground_truth_the_camera_sees():
-    world = SimWorld(2, init_of("bring-cup-table"), search="scan", checks="oracle")
+    world = SimWorld(SimConfig(seed=2, search="scan", checks="oracle"), init_of("bring-cup-table"))
     try:
         cfg = SearchAgent.load(DEFAULT_PATH).config
         dets, names = policy_search.ground_truth_detections(world.lab, cfg.min_pixels, cfg.show_floor)
@@ -154,26 +154,26 @@ def test_the_map_shows_the_ground_truth_the_camera_sees():
 
 
 def test_scan_is_named_and_the_search_is_chosen_by_name():
-    world = SimWorld(2, init_of("bring-cup-table"), search="scan", checks="oracle")
+    world = SimWorld(SimConfig(seed=2, search="scan", checks="oracle"), init_of("bring-cup-table"))
     try:
         handle = world.search("cup", 5)
         assert isinstance(handle, ScanSearch) and handle.policy == "scan" and world.search_policy == "scan"
     finally:
         world.close()
-    world = SimWorld(2, init_of("bring-cup-table"), checks="oracle")  # the scan by default: the policy is asked for by name
+    world = SimWorld(SimConfig(seed=2, checks="oracle"), init_of("bring-cup-table"))  # the scan by default: the policy is asked for by name
     try:
         assert world.search_policy == "scan" and isinstance(world.search("cup", 5), ScanSearch)
     finally:
         world.close()
-    world = SimWorld(2, init_of("bring-cup-table"), search="policy", checks="oracle")
+    world = SimWorld(SimConfig(seed=2, search="policy", checks="oracle"), init_of("bring-cup-table"))
     try:
         assert world.search_policy == "a3c-lstm" and isinstance(world.search("cup", 5), PolicySearch)
     finally:
         world.close()
     with pytest.raises(VexmError, match="unknown search 'learned'"):
-        SimWorld(0, search="learned", checks="oracle")
+        SimWorld(SimConfig(seed=0, search="learned", checks="oracle"))
     with pytest.raises(VexmError, match="policy file applies to the learned search only"):
-        SimWorld(0, search="scan", policy_path=DEFAULT_PATH, checks="oracle")
+        SimWorld(SimConfig(seed=0, search="scan", policy_path=DEFAULT_PATH, checks="oracle"))
 
 
 def test_a_corrupt_or_mismatched_model_file_is_one_line_naming_it_and_the_rebuild(tmp_path):
@@ -181,7 +181,7 @@ def test_a_corrupt_or_mismatched_model_file_is_one_line_naming_it_and_the_rebuil
     bad.write_bytes(b"not a torch file")
     bad.with_suffix(".json").write_text(DEFAULT_PATH.with_suffix(".json").read_text())
     with pytest.raises(ModelFileError) as err:
-        SimWorld(0, policy_path=bad, checks="oracle")
+        SimWorld(SimConfig(seed=0, policy_path=bad, checks="oracle"))
     text = err.value.render()
     assert "\n" not in text and str(bad) in text and "python -m vexm_bt.search.train" in text
     other = tmp_path / "other.pt"
@@ -189,20 +189,20 @@ def test_a_corrupt_or_mismatched_model_file_is_one_line_naming_it_and_the_rebuil
     cfg = json.loads(DEFAULT_PATH.with_suffix(".json").read_text())
     other.with_suffix(".json").write_text(json.dumps({**cfg, "hidden": cfg["hidden"] // 2}))
     with pytest.raises(ModelFileError, match="do not match") as err:
-        SimWorld(0, search="policy", policy_path=other, checks="oracle")
+        SimWorld(SimConfig(seed=0, search="policy", policy_path=other, checks="oracle"))
     assert "\n" not in err.value.render() and str(other) in err.value.render()
     with pytest.raises(ModelFileError, match="not found"):
-        SimWorld(0, search="policy", policy_path=tmp_path / "missing.pt", checks="oracle")
+        SimWorld(SimConfig(seed=0, search="policy", policy_path=tmp_path / "missing.pt", checks="oracle"))
 
 
 def test_without_the_default_model_the_scan_still_runs_and_the_policy_asked_for_is_an_error(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(policy_search, "DEFAULT_PATH", tmp_path / "search_policy.pt")
-    world = SimWorld(0, init_of("bring-cup-table"), checks="oracle")
+    world = SimWorld(SimConfig(seed=0, checks="oracle"), init_of("bring-cup-table"))
     try:
         assert world.search_policy == "scan" and world.search("cup", 3).policy == "scan"
     finally:
         world.close()
     assert capsys.readouterr().err == ""
     with pytest.raises(ModelFileError, match="search_policy.pt"):  # asked for by name, it is an error
-        SimWorld(0, search="policy", checks="oracle")
+        SimWorld(SimConfig(seed=0, search="policy", checks="oracle"))
 

@@ -10,7 +10,7 @@ from tests.lab_problems import init_of  # noqa: E402
 from vexm_bt.atoms import Atom  # noqa: E402
 from vexm_bt.drivers.goals import GoalStatus  # noqa: E402
 from vexm_bt.planning.steps import ActionKind, Step  # noqa: E402
-from vexm_bt.worlds.sim import SimWorld  # noqa: E402
+from vexm_bt.worlds.sim import SimConfig, SimWorld  # noqa: E402
 
 R, H = "robot", "robothand"
 
@@ -24,7 +24,7 @@ def run(world: SimWorld, action: str, *args: str) -> None:
 
 @pytest.mark.parametrize("seed", [0, 5])
 def test_scan_finds_an_object_that_fell_to_the_floor_and_it_can_be_picked_up(seed):
-    world = SimWorld(seed, init_of("bring-hammer-table"), faults="grasp_slip:1", checks="oracle")
+    world = SimWorld(SimConfig(seed=seed, faults="grasp_slip:1", checks="oracle"), init_of("bring-hammer-table"))
     try:
         for s in [("approach", R, "door", "table"), ("turn", R, "table"), ("look-down", R, "hammer", "table"),
                   ("grasp", R, H, "hammer", "table")]:
@@ -48,7 +48,7 @@ def test_scan_finds_an_object_that_fell_to_the_floor_and_it_can_be_picked_up(see
 
 
 def test_scan_gives_up_after_its_budget():
-    world = SimWorld(1, init_of("putaway-spanner-table") + [Atom("inside", ("screwdriver", "toolbox"))], checks="oracle")
+    world = SimWorld(SimConfig(seed=1, checks="oracle"), init_of("putaway-spanner-table") + [Atom("inside", ("screwdriver", "toolbox"))])
     try:
         search = world.search("screwdriver", 6)  # in the shut toolbox: no view finds it
         polls = 0
@@ -61,7 +61,7 @@ def test_scan_gives_up_after_its_budget():
 
 
 def test_scan_that_starts_in_view_succeeds_at_once():
-    world = SimWorld(2, init_of("bring-cup-table"), checks="oracle")
+    world = SimWorld(SimConfig(seed=2, checks="oracle"), init_of("bring-cup-table"))
     try:
         assert world.sense([Atom("found", (R, "table"))]) == [1.0]
         search = world.search("table", 10)

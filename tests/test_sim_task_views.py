@@ -10,7 +10,7 @@ pytest.importorskip("pybullet")
 from tests.lab_problems import init_of  # noqa: E402
 from vexm_bt.atoms import Atom  # noqa: E402
 from vexm_bt.dataset.task_views import CheckViewRecorder  # noqa: E402
-from vexm_bt.worlds.sim import SimWorld  # noqa: E402
+from vexm_bt.worlds.sim import SimConfig, SimWorld  # noqa: E402
 
 
 def _names(view) -> set[str]:
@@ -18,7 +18,7 @@ def _names(view) -> set[str]:
 
 
 def test_a_check_is_recorded_in_its_view_and_in_a_view_of_what_it_is_about():
-    world = SimWorld(3, init_of("bring-cup-table"), checks="oracle")
+    world = SimWorld(SimConfig(seed=3, checks="oracle"), init_of("bring-cup-table"))
     try:
         recorder = CheckViewRecorder(world, np.random.default_rng(0))
         world.look_observers.append(recorder)

@@ -140,12 +140,12 @@ def _make_search(method: str, world, target: str, budget: int, agent, seed: int,
 def episode(seed: int, kind: str, agent, checks: str = "oracle", budget: int = 30,
             models_dir=None, methods: Sequence[str] = METHODS) -> dict | None:
     """One start of ``kind`` in the lab of ``seed`` and every method's search from it; None if the layout has none."""
-    from vexm_bt.worlds.sim import SimWorld
+    from vexm_bt.worlds.sim import SimConfig, SimWorld
     from vexm_bt.worlds.sim_policy import ReplaySearch
 
     motion, camera = Motion(), CameraModel()
     rng = np.random.default_rng(seed * 8 + START_KINDS.index(kind))
-    drawn = draw_start(lambda: SimWorld(seed, checks=checks, search="scan", models_dir=models_dir), kind, rng, camera)
+    drawn = draw_start(lambda: SimWorld(SimConfig(seed=seed, checks=checks, search="scan", models_dir=models_dir)), kind, rng, camera)
     if drawn is None:
         return None
     world, start = drawn

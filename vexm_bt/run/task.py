@@ -59,16 +59,13 @@ def make_world(config, loaded):
         if config.search or config.policy:
             raise VexmError("--search and --policy apply to --world sim only", fix="drop them, or run with --world sim")
         return SymbolicWorld(loaded.session, config.faults, seed=config.seed)
-    from vexm_bt.worlds.sim import SimWorld  # pybullet loads only when the sim is chosen
+    from vexm_bt.worlds.sim import SimConfig, SimWorld  # pybullet loads only when the sim is chosen
 
     if config.policy and config.search == "scan":
         raise VexmError("--policy applies to --search policy only", fix="drop --policy, or use --search policy")
     if config.checks == "oracle" and (config.buffer is not None or config.models):
         raise VexmError("--buffer and --models apply to --checks vision only", fix="drop them, or check with vision")
-    return SimWorld(
-        seed=config.seed, init_atoms=set(loaded.session.initial_state), faults=config.faults, checks=config.checks or "vision",
-        search=config.search, policy_path=config.policy, models_dir=config.models, buffer=3 if config.buffer is None else config.buffer,
-    )
+    return SimWorld(SimConfig.from_run(config), set(loaded.session.initial_state))
 
 
 def run_task(config, *, view: str = "none", world_hook: Callable[[Any], None] | None = None,

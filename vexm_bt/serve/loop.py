@@ -69,10 +69,10 @@ class LabServer:
     """The served lab: the scene, the bridges, the emulators and the main loop."""
 
     def __init__(self, opts: ServeOptions):
-        from vexm_bt.worlds.sim import SimWorld
+        from vexm_bt.worlds.sim import SimConfig, SimWorld
 
         self.opts = opts
-        self.world = SimWorld(opts.seed, opts.init_atoms, checks="oracle", search="scan")
+        self.world = SimWorld(SimConfig(seed=opts.seed, checks="oracle", search="scan"), opts.init_atoms)
         self.scene, lab = self.world.scene, self.world.lab
         self.view = View(self.scene, self.world.rig.camera.model, opts.camera_hz)
         self.truth = ServedTruth(self.scene, self.view)

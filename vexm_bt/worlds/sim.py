@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
@@ -27,8 +28,9 @@ CHECKS = ("vision", "oracle")  # the visual stream on rendered frames, the simul
 SEARCHES = ("policy", "scan")  # the learned A3C-LSTM search, the scripted sweep
 
 
-class SimWorld(World):
-    """The pybullet lab: the Pioneer, Jaco, PTU and Xtion acting on tools, furniture and a person.
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """How to build the simulated lab's world.
 
     ``checks="vision"`` (the default) answers checks with the visual stream on the camera's
     rendered frames (models from ``models_dir``, L = ``buffer`` frames per channel);
@@ -36,33 +38,56 @@ class SimWorld(World):
     Faults follow ``faults`` (see :mod:`vexm_bt.sim.faults`), drawn from ``fault_seed``
     (the scene's seed when not given). ``search="policy"`` searches with the learned policy
     (``policy_path``, or ``models/search_policy.pt``), ``"scan"`` with the scripted sweep; left
-    None it is the policy when the default model loads, else the scan, with a warning on stderr.
+    None it is the policy where ``policy_path`` is given, else the scan.
     """
+
+    seed: int = 0
+    faults: str = ""
+    checks: str = "vision"
+    fault_seed: int | None = None
+    width: int | None = None  # the camera's image size (None: the robot file's)
+    height: int | None = None
+    description: dict | None = None  # the lab's description (None: scenes/lab.yaml)
+    search: str | None = None
+    policy_path: str | Path | None = None
+    models_dir: str | Path | None = None
+    buffer: int = 3
+
+    @classmethod
+    def from_run(cls, run) -> SimConfig:
+        """The sim world of a :class:`~vexm_bt.run.config.RunConfig` (``vexm run --world sim``)."""
+        return cls(seed=run.seed, faults=run.faults, checks=run.checks or "vision", search=run.search, policy_path=run.policy,
+                   models_dir=run.models, buffer=3 if run.buffer is None else run.buffer)
+
+
+class SimWorld(World):
+    """The pybullet lab: the Pioneer, Jaco, PTU and Xtion acting on tools, furniture and a person, as its
+    :class:`SimConfig` says, arranged as ``init_atoms`` say (a problem's initial state; None: the scene's own)."""
 
     name = "sim"
 
-    def __init__(self, seed: int, init_atoms: Iterable[Atom] | None = None, faults: str = "", checks: str = "vision",
-                 fault_seed: int | None = None, width: int | None = None, height: int | None = None,
-                 description: dict | None = None, search: str | None = None, policy_path: str | Path | None = None,
-                 models_dir: str | Path | None = None, buffer: int = 3):
+    def __init__(self, config: SimConfig, init_atoms: Iterable[Atom] | None = None):
+        seed, checks, buffer = config.seed, config.checks, config.buffer
         super().__init__()
         if checks not in CHECKS:
             raise VexmError(f"unknown checks '{checks}' for the sim world",
                             fix=f"use one of {', '.join(CHECKS)}")
         if buffer < 1:
             raise VexmError(f"the frame buffer needs at least one frame, got {buffer}", fix="e.g. --buffer 3")
-        self.agent = self._search_agent(search, policy_path, seed)  # before building: a bad model file costs no scene
+        self.config = config
+        self.agent = self._search_agent(config.search, config.policy_path, seed)  # before building: a bad model file costs no scene
         vision = None
         if checks == "vision":
             from vexm_bt.vision.stream import VisualStream
 
-            vision = VisualStream(Path(models_dir) if models_dir else None, buffer=buffer)
-        self.injector = FaultInjector(faults, seed if fault_seed is None else fault_seed)
-        self.scene = build_scene(seed, init_atoms, description)
-        camera = CameraModel.from_config(self.scene.layout.robot_config.get("camera"), width, height)
+            vision = VisualStream(Path(config.models_dir) if config.models_dir else None, buffer=buffer)
+        fault_seed = seed if config.fault_seed is None else config.fault_seed
+        self.injector = FaultInjector(config.faults, fault_seed)
+        self.scene = build_scene(seed, init_atoms, config.description)
+        camera = CameraModel.from_config(self.scene.layout.robot_config.get("camera"), config.width, config.height)
         self.rig = SimRig.create(self.scene, camera, seed)
         self.truth = Truth(self.scene, camera)
-        rng = np.random.default_rng((seed if fault_seed is None else fault_seed) + 1)
+        rng = np.random.default_rng(fault_seed + 1)
         self.lab = Lab(self.scene, self.truth, self.rig, rng, self.faults_append)
         self.checks = checks
         self.vision = None
