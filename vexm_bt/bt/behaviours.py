@@ -234,7 +234,8 @@ class Replan(RuntimeBehaviour):
             owner.request_replan(reason=f"{self.phase_word()} of {step} failed")
         except PlanningError as exc:
             self.feedback_message = exc.message
-            rt.log.event("repair", plan=owner.plan_id, step=step, ok=False, reason=exc.message)
+            # what the robot now believes is why no plan exists: the log says what the repair changed
+            rt.log.event("repair", plan=owner.plan_id, step=step, ok=False, reason=exc.message, changed=changed)
             return Status.FAILURE
         rt.log.event("repair", plan=owner.plan_id, step=step, ok=True, changed=changed)
         self.feedback_message = f"replanned: {len(owner.pending.steps)} steps"

@@ -375,19 +375,19 @@ def cmd_eval(args) -> int:
 
 
 def _eval_search_lab(args, agent, lo: int, hi: int) -> int:
-    from vexm_bt.experiment import lab_search as lab_search_eval
+    from vexm_bt.experiment import lab_search
 
-    methods = lab_search_eval.METHODS if args.methods is None else tuple(m.strip() for m in args.methods.split(","))
-    unknown = [m for m in methods if m not in lab_search_eval.METHODS] or ([] if methods else [""])
+    methods = lab_search.METHODS if args.methods is None else tuple(m.strip() for m in args.methods.split(","))
+    unknown = [m for m in methods if m not in lab_search.METHODS] or ([] if methods else [""])
     if unknown:
-        raise VexmError(f"--methods: unknown search {unknown[0]!r}", fix=f"a comma-separated list of {', '.join(lab_search_eval.METHODS)}")
+        raise VexmError(f"--methods: unknown search {unknown[0]!r}", fix=f"a comma-separated list of {', '.join(lab_search.METHODS)}")
 
     def progress(row: dict) -> None:
         if not args.json:
             cells = " ".join(f"{m} {'found' if row[m]['found'] else 'missed'} in {row[m]['steps']}" for m in methods)
             print(f"seed {row['seed']} {row['start']:13s} {row['target']:12s} shortest {row['shortest']}: {cells}", flush=True)
 
-    result = lab_search_eval.evaluate(range(lo, hi), agent, args.checks or "vision", args.search_steps or 30, args.models,
+    result = lab_search.evaluate(range(lo, hi), agent, args.checks or "vision", args.search_steps or 30, args.models,
                                       progress=progress, methods=methods)
     if args.json:
         out = {m: result[m] for m in methods}
@@ -395,7 +395,7 @@ def _eval_search_lab(args, agent, lo: int, hi: int) -> int:
                                            "model_agreement", "steps_ratio_vs_scan")})
         print(json.dumps(out))
     else:
-        print(lab_search_eval.format_table(result))
+        print(lab_search.format_table(result))
     return EXIT_OK
 
 

@@ -31,6 +31,7 @@ from vexm_bt.vision.relations import candidate_atoms
 from vexm_bt.vision.stream import Channel, VisualStream, same_pose
 from vexm_bt.worlds.check_focus import LANDMARKS, focus_of, support_of
 
+SEEN = 0.5  # an object's detection probability from which its relations count as seen, in a repair
 MAX_MAPS = 400  # per run: a long run with many failures still writes a bounded folder
 
 
@@ -294,6 +295,11 @@ class VisionChecks:
         atoms = candidate_atoms(names, perception.objects)
         out = self.stream.relations.probabilities(atoms, perception)
         self._map_values(atoms, perception, out)
+        # a relation of an object the stream is unsure it sees says nothing of the relation: a repair keeps what the
+        # belief said of it (eq. 3's p(objects) factor would otherwise delete "on(screwdriver, shelf)" for a
+        # screwdriver out of view, and no plan could look for it there). Found says it either way.
+        out = {a: p for a, p in out.items()
+               if a.predicate == "found" or all(perception.prob(x) >= SEEN for x in a.args)}
         # where the robot stands is known in view or not: its place relative to every mapped landmark named, and
         # to all of them and the floor when the robot itself is asked about (a repair then believes "on the floor"
         # where it is close to nothing, as the ground truth says, and can plan an approach from there)
