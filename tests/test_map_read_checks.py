@@ -92,3 +92,19 @@ def test_inside_the_toolbox_is_not_on_the_floor(lab):
     values = {inside: 0.0, on_floor: 0.0}
     checks._map_values([inside, on_floor], p, values)
     assert values[inside] == pytest.approx(0.8) and values[on_floor] == 0.0
+
+
+def test_a_repair_keeps_what_the_stream_cannot_see():
+    from vexm_bt.worlds.sim_vision import what_a_repair_may_believe
+
+    prob = {"screwdriver": 0.2, "shelf": 0.9, "hammer": 0.8, "table": 0.95, "robot": 1.0, "cup": 0.9, "floor": 0.9,
+            "robothand": 1.0}.get
+    seen = {Atom("on", ("screwdriver", "shelf")): 0.1,  # unsure it sees the screwdriver: nothing said of where it rests
+            Atom("found", ("robot", "screwdriver")): 0.2,  # found is said either way
+            Atom("on", ("hammer", "shelf")): 0.3, Atom("on", ("hammer", "table")): 0.2,  # seen, its place untold: kept
+            Atom("on", ("cup", "table")): 0.1, Atom("on", ("cup", "floor")): 0.9,  # seen on the floor: it left the table
+            Atom("holding", ("robot", "cup")): 0.05, Atom("closeto", ("robot", "table")): 1.0}
+    out = what_a_repair_may_believe(seen, prob)
+    assert out == {Atom("found", ("robot", "screwdriver")): 0.2, Atom("on", ("cup", "table")): 0.1,
+                   Atom("on", ("cup", "floor")): 0.9, Atom("holding", ("robot", "cup")): 0.05,
+                   Atom("closeto", ("robot", "table")): 1.0}

@@ -31,11 +31,12 @@ from vexm_bt.vision.relations import candidate_atoms
 from vexm_bt.vision.stream import Channel, VisualStream, same_pose
 from vexm_bt.worlds.check_focus import LANDMARKS, focus_of, support_of
 
+PLACE_OF = ("on", "inside", "holding")  # where an item is: on a surface, in a container, in a hand
 SEEN = 0.5  # an object's detection probability from which its relations count as seen, in a repair
 MAX_MAPS = 400  # per run: a long run with many failures still writes a bounded folder
-
-
 AIM_TOLERANCE = 0.05  # rad: a head this close to the focus already looks at it
+
+
 class VisionChecks:
     """The stream over a sim lab's camera."""
 
@@ -295,11 +296,7 @@ class VisionChecks:
         atoms = candidate_atoms(names, perception.objects)
         out = self.stream.relations.probabilities(atoms, perception)
         self._map_values(atoms, perception, out)
-        # a relation of an object the stream is unsure it sees says nothing of the relation: a repair keeps what the
-        # belief said of it (eq. 3's p(objects) factor would otherwise delete "on(screwdriver, shelf)" for a
-        # screwdriver out of view, and no plan could look for it there). Found says it either way.
-        out = {a: p for a, p in out.items()
-               if a.predicate == "found" or all(perception.prob(x) >= SEEN for x in a.args)}
+        out = what_a_repair_may_believe(out, perception.prob)
         # where the robot stands is known in view or not: its place relative to every mapped landmark named, and
         # to all of them and the floor when the robot itself is asked about (a repair then believes "on the floor"
         # where it is close to nothing, as the ground truth says, and can plan an approach from there)
@@ -307,3 +304,29 @@ class VisionChecks:
         mine = [Atom(pred, ("robot", n)) for n in around for pred in place.PLACE_PREDICATES]
         out.update(self._place_values(mine, out, perception))  # it keeps the atoms place answers (mapped landmarks, the floor)
         return out
+
+
+def what_a_repair_may_believe(values: dict[Atom, float], prob) -> dict[Atom, float]:
+    """The atoms a repair may write into the belief, of what the stream perceived (``prob(name)``: an object's
+    detection probability). Two kinds are left out, so the belief keeps what it said of them:
+
+    * a relation of an object the stream is unsure it sees (p < SEEN): eq. 3's p(objects) factor makes it low,
+      which says nothing of the relation (it deleted "on(screwdriver, shelf)" for a screwdriver out of view,
+      and no plan could look for it there); Found says it either way;
+    * the place of an item in view that the stream cannot tell (no On, Inside or Holding of it reaches SEEN):
+      not seeing where it rests is no evidence that it left (a small item on a far shelf).
+    """
+    out = {a: p for a, p in values.items() if a.predicate == "found" or all(prob(x) >= SEEN for x in a.args)}
+
+    def item_of(atom: Atom) -> str:
+        return atom.args[-1] if atom.predicate == "holding" else atom.args[0]
+
+    places: dict[str, list[Atom]] = {}
+    for atom in out:
+        if atom.predicate in PLACE_OF:
+            places.setdefault(item_of(atom), []).append(atom)
+    for atoms in places.values():
+        if max(out[a] for a in atoms) < SEEN:
+            for a in atoms:
+                del out[a]
+    return out
