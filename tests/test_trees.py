@@ -492,3 +492,14 @@ def test_two_type_keys_in_one_node(tmp_path):
 def test_duplicate_key(tmp_path):
     path = write(tmp_path, "root:\n  check: {atoms: '(on cup table)', atoms: '(on cup shelf)'}\n")
     fails_at(path, "check:", "key 'atoms' given twice")
+
+
+def test_plans_are_numbered_with_their_tree_in_the_order_they_run():
+    from vexm_bt.bt.plan_node import PlanNode
+
+    def ids(loaded):
+        return [n.plan_id for n in loaded.root.iterate() if isinstance(n, PlanNode)]
+
+    first = load_tree(ROOT / "trees" / "bring_object.yaml")
+    again = load_tree(ROOT / "trees" / "bring_object.yaml")  # a second tree in the same process starts from 0 too
+    assert ids(first) == ids(again) == list(range(len(ids(first)))) and len(ids(first)) >= 4

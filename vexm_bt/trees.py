@@ -59,13 +59,18 @@ _PLAIN_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
 
 @dataclasses.dataclass
 class LoadedTree:
-    """A compiled tree with the session it was planned in."""
+    """A compiled tree with the session it was planned in; its plans numbered in the order they run."""
 
     name: str
     root: py_trees.behaviour.Behaviour
     session: PlanningSession
     params: dict[str, str]
     source: Path
+
+    def __post_init__(self) -> None:
+        from vexm_bt.bt.plan_node import number_plans
+
+        number_plans(self.root)
 
 
 def parse_params(pairs: list[str] | None) -> dict[str, str]:

@@ -90,10 +90,9 @@ class StandaloneOwner:
     """The plan context of a check or search written directly in a tree (no plan around it)."""
 
     def __init__(self, name: str):
-        from vexm_bt.bt.plan_node import _ids
         from vexm_bt.monitor import Monitor
 
-        self.plan_id = next(_ids)
+        self.plan_id = 0  # numbered with its tree (plan_node.number_plans)
         self.monitor = Monitor(0)
         self.name = name
         self.repairs = 0

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 from typing import TYPE_CHECKING
 
 import py_trees
@@ -16,14 +15,18 @@ from vexm_bt.planning.steps import ParsedPlan
 if TYPE_CHECKING:
     from vexm_bt.runtime import Runtime
 
-_ids = itertools.count()
-
-
-def reset_plan_ids() -> None:
-    """Number plans from 0 again, so a run in a process that ran others (an experiment's episodes)
-    logs the plan ids a fresh ``vexm run`` would: the same episode gives the same log anywhere."""
-    global _ids
-    _ids = itertools.count()
+def number_plans(root: py_trees.behaviour.Behaviour) -> None:
+    """Number a tree's plans 0, 1, ... in the order they run (depth first), a check or search written in the tree
+    outside any plan counting as one: the ids its log uses, the same for the same tree in any process (an
+    experiment's episodes log what a fresh ``vexm run`` would)."""
+    owners: list = []
+    for node in root.iterate():
+        owner = node if isinstance(node, PlanNode) else getattr(node, "owner", None)
+        if owner is not None and not isinstance(owner, PlanNode) or isinstance(node, PlanNode):
+            if all(owner is not o for o in owners):
+                owners.append(owner)
+    for plan_id, owner in enumerate(owners):
+        owner.plan_id = plan_id
 
 
 class PlanNode(py_trees.composites.Sequence):
@@ -38,7 +41,7 @@ class PlanNode(py_trees.composites.Sequence):
 
     def __init__(self, plan: ParsedPlan, label: str | None = None):
         super().__init__(name=label or "plan " + " ".join(str(g) for g in plan.goal), memory=True)
-        self.plan_id = next(_ids)
+        self.plan_id = 0  # numbered with its tree (number_plans)
         self.goal = plan.goal
         self.runtime: Runtime | None = None
         self.repairs = 0

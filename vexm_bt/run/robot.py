@@ -69,7 +69,6 @@ def _refuse_options(config) -> str:
 
 def run_on_robot(config, *, view: str = "none", start_fields: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run ``config.tree`` on ``config.robot``; the summary, also written to the run folder."""
-    from vexm_bt.bt.plan_node import reset_plan_ids
     from vexm_bt.executive import Executive
     from vexm_bt.robot.faults import FaultFeed
     from vexm_bt.robot.rig import RobotRig
@@ -81,7 +80,6 @@ def run_on_robot(config, *, view: str = "none", start_fields: dict[str, Any] | N
     if config.retries < 0 or config.search_steps < 1 or config.max_ticks < 1 or config.rate < 0:
         raise VexmError("--retries, --search-steps, --max-ticks and --rate must be positive", fix="e.g. --retries 10")
     checks = _refuse_options(config)
-    reset_plan_ids()
     stem = Path(config.tree).stem if config.tree else Path(config.problem or "run").stem
     folder = Path(config.log) if config.log else Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}-robot"
     log = RunLog(folder)  # first: a run that cannot even connect still leaves its log and summary

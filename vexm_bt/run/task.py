@@ -76,7 +76,6 @@ def run_task(config, *, view: str = "none", world_hook: Callable[[Any], None] | 
     ``world_hook(world)`` runs after the world is built, before anything acts (an experiment arms
     its faults there); ``start_fields`` go into the ``run_start`` event.
     """
-    from vexm_bt.bt.plan_node import reset_plan_ids
     from vexm_bt.executive import Executive
     from vexm_bt.runlog import RunLog
     from vexm_bt.runtime import Budgets, Runtime
@@ -91,7 +90,6 @@ def run_task(config, *, view: str = "none", world_hook: Callable[[Any], None] | 
         return run_on_robot(config, view=view, start_fields=start_fields)
     if config.retries < 0 or config.search_steps < 1 or config.max_ticks < 1 or config.rate < 0:
         raise VexmError("--retries, --search-steps, --max-ticks and --rate must be positive", fix="e.g. --retries 10")
-    reset_plan_ids()
     loaded = load_for_run(config)
     world = make_world(config, loaded)
     if world_hook is not None:
