@@ -161,14 +161,8 @@ def _compose(path: Path, budget: yamlfiles.NodeBudget) -> yaml.Node:
     except VexmError as exc:  # unreadable, not UTF-8, or past a bound: the same one line, as a TreeError
         raise TreeError(exc.message, source=exc.source, line=exc.line, fix=exc.fix) from None
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise TreeError(
-            f"malformed YAML: {' '.join(problem.split())}",
-            source=str(path),
-            line=mark.line + 1 if mark else None,
-            fix="check indentation, colons and quotes",
-        ) from None
+        problem, line = yamlfiles.describe_error(exc)
+        raise TreeError(f"malformed YAML: {problem}", source=str(path), line=line, fix="check indentation, colons and quotes") from None
     if node is None:
         raise TreeError("the tree file is empty", source=str(path), fix="write a tree (see the README's tree schema)")
     return node

@@ -188,6 +188,14 @@ def _run_loader(text: str, source: str, budget: NodeBudget | None, method: str):
         loader.dispose()
 
 
+def describe_error(exc: yaml.YAMLError) -> tuple[str, int | None]:
+    """A pyyaml syntax error as one line of text (its problem, else its context, else its message) and the
+    1-based line it points at (None without a mark): what each file reader puts in its own error line."""
+    text = getattr(exc, "problem", None) or getattr(exc, "context", None) or str(exc) or "invalid YAML"
+    mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+    return " ".join(str(text).split()), _line(mark)
+
+
 def _character_error(exc: ReaderError, text: str, source: str) -> VexmError:
     """A ReaderError has no mark, so callers could not say where: find the line here."""
     code = ord(exc.character) if isinstance(exc.character, str) else exc.character

@@ -210,12 +210,10 @@ def _compose(path: Path) -> Node | None:
     try:
         root = yamlfiles.compose(text, src)
     except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        problem = " ".join(str(exc.problem or exc.context or "invalid YAML").split())
-        raise VexmError(f"bad YAML: {problem}", source=src, line=mark.line + 1 if mark else None,
-                        fix="fix the YAML syntax (indentation, colons, brackets)") from None
+        problem, line = yamlfiles.describe_error(exc)
+        raise VexmError(f"bad YAML: {problem}", source=src, line=line, fix="fix the YAML syntax (indentation, colons, brackets)") from None
     except yaml.YAMLError as exc:
-        raise VexmError(f"bad YAML: {' '.join(str(exc).split())}", source=src, fix="fix the YAML syntax") from None
+        raise VexmError(f"bad YAML: {yamlfiles.describe_error(exc)[0]}", source=src, fix="fix the YAML syntax") from None
     if root is None:
         raise VexmError("robot file is empty", source=src, line=1, fix=f"name a device per role: {', '.join(ROLES)}")
     return root

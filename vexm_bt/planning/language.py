@@ -103,13 +103,8 @@ def _read(path: Path) -> dict:
     try:
         data = yamlfiles.load(textfiles.read_text(path, "language file"), str(path)) or {}
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise VexmError(
-            f"invalid YAML: {getattr(exc, 'problem', exc)}",
-            source=str(path),
-            line=mark.line + 1 if mark else None,
-            fix="check indentation and quoting",
-        ) from None
+        problem, line = yamlfiles.describe_error(exc)
+        raise VexmError(f"invalid YAML: {problem}", source=str(path), line=line, fix="check indentation and quoting") from None
     if not isinstance(data, dict):
         raise VexmError("expected a mapping with keys 'predicates' and 'actions'", source=str(path))
     unknown_keys = set(data) - set(KEYS)

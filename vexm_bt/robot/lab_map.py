@@ -168,9 +168,8 @@ def load_map(path: str | Path) -> LabMap:
     try:
         root = yamlfiles.compose(text, src)
     except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        raise VexmError(f"bad YAML: {' '.join(str(exc.problem or exc.context or 'invalid').split())}", source=src,
-                        line=mark.line + 1 if mark else None, fix="fix the syntax") from None
+        problem, line = yamlfiles.describe_error(exc)
+        raise VexmError(f"bad YAML: {problem}", source=src, line=line, fix="fix the syntax") from None
     if root is None:
         raise VexmError("the map file is empty", source=src, line=1, fix=_FIX)
     r = _Reader(src)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from vexm_bt import yamlfiles
 from vexm_bt.atoms import Atom
 from vexm_bt.errors import VexmError
 from vexm_bt.planning.vocabulary import LANDMARK_TYPES, lab
@@ -157,7 +158,8 @@ def load_description(path: Path | str | None = None) -> dict:
     except FileNotFoundError:
         raise VexmError(f"scene description {path} not found", fix="pass the path of a scene YAML such as scenes/lab.yaml") from None
     except yaml.YAMLError as exc:
-        raise VexmError(f"scene description is not valid YAML: {exc}", source=str(path)) from None
+        problem, line = yamlfiles.describe_error(exc)
+        raise VexmError(f"scene description is not valid YAML: {problem}", source=str(path), line=line) from None
     for key in ("room", "door", "furniture", "person", "robot", "items"):
         if key not in (data or {}):
             raise VexmError(f"scene description lacks the '{key}' section", source=str(path))
