@@ -46,6 +46,15 @@ def _bar(ax, x: float, height: float | None, width: float, color, label: str | N
                 clip_on=False)
 
 
+def _ratio_bars(ax, bars: list[tuple[str, float | None, str, str]]) -> None:
+    """One bar per (name, ratio, count text, colour), the count written over it, on a 0..1 axis."""
+    for i, (_, ratio, count, colour) in enumerate(bars):
+        _bar(ax, i, ratio, 0.8, colour)
+        ax.text(i, (ratio or 0.0) + 0.02, count, ha="center", fontsize=8)
+    ax.set_xticks(range(len(bars)), [name for name, *_ in bars], rotation=30, ha="right")
+    ax.set_ylim(2 * ZERO_Y, 1.12)
+
+
 def failure_histogram(table: Table, path: Path) -> Path:
     """Grouped bars: one group per action type, one bar per object the action was about (a colour per object)."""
     actions = sorted({r["action"] for r in table.rows})
@@ -79,11 +88,7 @@ def recovery_histogram(table: Table, path: Path) -> Path:
     if not rows:
         _empty(ax, "no failure detected")
     else:
-        for i, r in enumerate(rows):
-            _bar(ax, i, r["ratio"], 0.8, "tab:green")
-            ax.text(i, (r["ratio"] or 0.0) + 0.02, f"{r['recovered']}/{r['failures']}", ha="center", fontsize=8)
-        ax.set_xticks(range(len(rows)), [r["action"] for r in rows], rotation=30, ha="right")
-        ax.set_ylim(2 * ZERO_Y, 1.12)
+        _ratio_bars(ax, [(r["action"], r["ratio"], f"{r['recovered']}/{r['failures']}", "tab:green") for r in rows])
     ax.set_ylabel("recovered / failed")
     ax.set_title("Recovery success per action type")
     return _save(fig, path)
@@ -92,11 +97,8 @@ def recovery_histogram(table: Table, path: Path) -> Path:
 def task_success(table: Table, path: Path) -> Path:
     rows = table.rows
     fig, ax = plt.subplots(figsize=(6, 4))
-    for i, r in enumerate(rows):
-        _bar(ax, i, r["success_rate"], 0.8, "tab:grey" if r["object"] == "all" else "tab:blue")
-        ax.text(i, (r["success_rate"] or 0.0) + 0.02, f"{r['successes']}/{r['episodes']}", ha="center", fontsize=8)
-    ax.set_xticks(range(len(rows)), [r["object"] for r in rows], rotation=30, ha="right")
-    ax.set_ylim(2 * ZERO_Y, 1.12)
+    _ratio_bars(ax, [(r["object"], r["success_rate"], f"{r['successes']}/{r['episodes']}",
+                      "tab:grey" if r["object"] == "all" else "tab:blue") for r in rows])
     ax.set_ylabel("success rate")
     ax.set_title("Task success")
     return _save(fig, path)
