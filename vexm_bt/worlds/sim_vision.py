@@ -50,7 +50,7 @@ class VisionChecks:
         # the robot's map of the lab: the fixed landmarks' footprints (the person moves: pixels find them)
         self.footprints = {n: prop.rect for n, prop in lab.scene.layout.props.items() if n not in ("person", "floor")}
         # the map's container insides (world boxes), and its fixed furniture as the search environment's boxes
-        self.insides = [p.inner() for p in lab.scene.layout.props.values() if p.inner() is not None]
+        self.insides = [inner for p in lab.scene.layout.props.values() if (inner := p.inner()) is not None]
         self._furniture = None  # built at the first search
         if stream is not None:  # the arm's joints say where the robot's own hand is (the sim's body is its kinematics)
             body = lab.scene.robot
@@ -187,10 +187,15 @@ class VisionChecks:
                 inner = prop.inner()
                 agrees = inner is not None and share_in_box(obj.geometry.points, pose, *inner) >= 0.5
             else:
-                agrees = (rests_on(obj.geometry.points, pose, prop.supports()) and not self._in_a_container(obj, pose)
-                          and not self._held(atom, perception))
+                agrees = self._rests_on(atom, obj, prop, pose, perception)
             if agrees:
                 values[atom] = max(values.get(atom, 0.0), obj.prob)
+
+    def _rests_on(self, atom: Atom, obj, prop, pose, perception) -> bool:
+        """Whether the points of the item of ``atom`` (on(item, prop)) rest on one of the prop's supports, the
+        item neither in a container nor at the robot's hand."""
+        return (rests_on(obj.geometry.points, pose, prop.supports()) and not self._in_a_container(obj, pose)
+                and not self._held(atom, perception))
 
     def _in_a_container(self, obj, pose) -> bool:
         return any(share_in_box(obj.geometry.points, pose, *inner) >= 0.5 for inner in self.insides)
@@ -218,9 +223,8 @@ class VisionChecks:
         for name, obj in perception.objects.items():
             if name in LANDMARKS or name in ("robothand", "hand") or not obj.geometry.has_points:
                 continue
-            pts = obj.geometry.points
-            if (distance_to(pts, pose, pose[:2]) <= place.FLOOR_REACH and rests_on(pts, pose, floor.supports())
-                    and not self._in_a_container(obj, pose) and not self._held(Atom("on", (name, "floor")), perception)):
+            if (distance_to(obj.geometry.points, pose, pose[:2]) <= place.FLOOR_REACH
+                    and self._rests_on(Atom("on", (name, "floor")), obj, floor, pose, perception)):
                 best = max(best, obj.prob)
         return best
 
