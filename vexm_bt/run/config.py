@@ -6,6 +6,10 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+from vexm_bt.errors import VexmError
+
+BUFFER = 3  # frames per channel of the visual stream where a run does not say (vision.stream.DEFAULT_BUFFER; that module is not imported here: it loads the models' code)
+
 
 @dataclasses.dataclass(frozen=True)
 class RunConfig:
@@ -19,7 +23,7 @@ class RunConfig:
     world: str = "symbolic"  # or "sim"
     robot: str | None = None  # a robot YAML file: run on its devices instead of in a world
     checks: str | None = None  # "vision" or "oracle"; None: the world's default
-    buffer: int | None = None  # frames per channel of the visual stream; None: 3
+    buffer: int | None = None  # frames per channel of the visual stream; None: BUFFER
     models: str | None = None  # folder of the visual stream's models; None: models/
     faults: str = ""  # e.g. "noop:0.3,flip:0.3"
     seed: int = 0
@@ -32,6 +36,16 @@ class RunConfig:
     policy: str | None = None  # weights of the learned search; None: models/search_policy.pt
     planner: str | None = None  # "fast-downward" or "pyperplan"; None: the tree's, else Fast Downward
     plan_timeout: float | None = None  # seconds for reading the PDDL and for each plan; None: 30
+
+    @property
+    def frames(self) -> int:
+        """Frames per channel of the visual stream."""
+        return BUFFER if self.buffer is None else self.buffer
+
+    def check_budgets(self) -> None:
+        """One line for a budget out of range (the command line checks its own; a config built in code may not)."""
+        if self.retries < 0 or self.search_steps < 1 or self.max_ticks < 1 or self.rate < 0:
+            raise VexmError("--retries, --search-steps, --max-ticks and --rate must be positive", fix="e.g. --retries 10")
 
     @classmethod
     def from_args(cls, args: Any) -> RunConfig:

@@ -77,8 +77,7 @@ def run_on_robot(config, *, view: str = "none", start_fields: dict[str, Any] | N
     from vexm_bt.runtime import Budgets, Runtime
     from vexm_bt.worlds.robot import RobotWorld
 
-    if config.retries < 0 or config.search_steps < 1 or config.max_ticks < 1 or config.rate < 0:
-        raise VexmError("--retries, --search-steps, --max-ticks and --rate must be positive", fix="e.g. --retries 10")
+    config.check_budgets()
     checks = _refuse_options(config)
     stem = Path(config.tree).stem if config.tree else Path(config.problem or "run").stem
     folder = Path(config.log) if config.log else Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}-robot"
@@ -92,7 +91,7 @@ def run_on_robot(config, *, view: str = "none", start_fields: dict[str, Any] | N
         rig.connect(skip=("camera",) if checks == "oracle" else ())
         log.event("connected", devices=sorted(rig.backends))
         world = RobotWorld(rig, checks=checks, search=config.search or "scan", models_dir=config.models,
-                           buffer=3 if config.buffer is None else config.buffer, fault_feed=FaultFeed.attach(rig.truth))
+                           buffer=config.frames, fault_feed=FaultFeed.attach(rig.truth))
         # oracle: the initial state is what the backend says holds; vision: the problem file's (the stream sees one view)
         initial = (lambda session: world.initial_atoms(_known(session))) if checks == "oracle" else None
         loaded = load_for_run(config, initial_state=initial)

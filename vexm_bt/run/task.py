@@ -88,8 +88,7 @@ def run_task(config, *, view: str = "none", world_hook: Callable[[Any], None] | 
         from vexm_bt.run.robot import run_on_robot
 
         return run_on_robot(config, view=view, start_fields=start_fields)
-    if config.retries < 0 or config.search_steps < 1 or config.max_ticks < 1 or config.rate < 0:
-        raise VexmError("--retries, --search-steps, --max-ticks and --rate must be positive", fix="e.g. --retries 10")
+    config.check_budgets()
     loaded = load_for_run(config)
     world = make_world(config, loaded)
     if world_hook is not None:

@@ -57,7 +57,7 @@ class SimConfig:
     def from_run(cls, run) -> SimConfig:
         """The sim world of a :class:`~vexm_bt.run.config.RunConfig` (``vexm run --world sim``)."""
         return cls(seed=run.seed, faults=run.faults, checks=run.checks or "vision", search=run.search, policy_path=run.policy,
-                   models_dir=run.models, buffer=3 if run.buffer is None else run.buffer)
+                   models_dir=run.models, buffer=run.frames)
 
 
 class SimWorld(World):
