@@ -19,13 +19,13 @@ def number_plans(root: py_trees.behaviour.Behaviour) -> None:
     """Number a tree's plans 0, 1, ... in the order they run (depth first), a check or search written in the tree
     outside any plan counting as one: the ids its log uses, the same for the same tree in any process (an
     experiment's episodes log what a fresh ``vexm run`` would)."""
-    owners: list = []
-    for node in root.iterate():
-        owner = node if isinstance(node, PlanNode) else getattr(node, "owner", None)
-        if owner is not None and not isinstance(owner, PlanNode) or isinstance(node, PlanNode):
-            if all(owner is not o for o in owners):
-                owners.append(owner)
-    for plan_id, owner in enumerate(owners):
+    owners: dict[int, object] = {}  # by identity, in first-met order
+    for node in root.iterate():  # children before their parent: a plan node's own checks are met before it
+        if isinstance(node, PlanNode):
+            owners.setdefault(id(node), node)
+        elif (owner := getattr(node, "owner", None)) is not None and not isinstance(owner, PlanNode):
+            owners.setdefault(id(owner), owner)  # a standalone check's or search's plan context
+    for plan_id, owner in enumerate(owners.values()):
         owner.plan_id = plan_id
 
 
