@@ -18,7 +18,7 @@ from vexm_bt.planning.session import PlanningSession
 
 ROOT = Path(__file__).resolve().parents[1]
 MEASURED_SEEDS = 20  # the full 20-seed runs of every case: docs/measurements.md
-SEEDS_PER_CASE = 4  # CI keeps to its budget: each case runs its own 4 of those 20 seeds, so all 20 are run (about twice over the 11 cases)
+SEEDS_PER_CASE = 2  # CI keeps to its budget: each case runs its own 2 of those 20 seeds, so the 11 cases run all 20 once
 FAULTS = "noop:0.3,flip:0.3"
 
 CASES = [

@@ -78,10 +78,10 @@ def test_only_the_atoms_given_are_raised_and_a_held_item_rests_on_nothing(lab):
     assert values[on_floor] == 0.1  # a check that expects it absent does not pass it on
     holding = {c: 0.0 for c in CLASSES} | {"cup": 0.9, "empty": 0.1, CLOSE: 0.0}
     # the cup's box at the hand's: it may be in the hand, whose box holds the floor behind it
-    assert VisionChecks._held(on_floor, _perception_with(lab, "cup", (x, y, 0.0), grasp=holding))
+    assert VisionChecks._at_robot_hand("cup", _perception_with(lab, "cup", (x, y, 0.0), grasp=holding))
     away = _perception_with(lab, "cup", (x, y, 0.0), box=(10.0, 200.0, 30.0, 230.0), grasp=holding)
-    assert not VisionChecks._held(on_floor, away)
-    assert not VisionChecks._held(on_floor, _perception_with(lab, "cup", (x, y, 0.0)))  # no hand in view
+    assert not VisionChecks._at_robot_hand("cup", away)
+    assert not VisionChecks._at_robot_hand("cup", _perception_with(lab, "cup", (x, y, 0.0)))  # no hand in view
 
 
 def test_inside_the_toolbox_is_not_on_the_floor(lab):
@@ -108,3 +108,48 @@ def test_a_repair_keeps_what_the_stream_cannot_see():
     assert out == {Atom("found", ("robot", "screwdriver")): 0.2, Atom("on", ("cup", "table")): 0.1,
                    Atom("on", ("cup", "floor")): 0.9, Atom("holding", ("robot", "cup")): 0.05,
                    Atom("closeto", ("robot", "table")): 1.0}
+
+
+def test_the_item_the_fingers_closed_on_is_the_one_held_and_then_the_one_handed_over(lab):
+    from vexm_bt.vision.grasp import HOLDS
+
+    checks = VisionChecks(lab, stream=None)
+    arm = lab.rig.arm
+    grip = np.array([1.0, 2.0, 0.8])
+    # the stream saw the screwdriver there, named a spanner too (less sure), and the hammer elsewhere
+    checks.seen = {"screwdriver": grip + 0.03, "spanner": grip - 0.02, "hammer": grip + np.array([0.5, 0.0, 0.0])}
+    checks.seen_p = {"screwdriver": 0.9, "spanner": 0.6, "hammer": 0.95}
+    held = Atom("holding", ("robot", "screwdriver"))
+    # the crop reads the held screwdriver as a hammer (their handles alike)
+    crop = {c: 0.0 for c in CLASSES} | {"empty": 0.2, "hammer": 0.8, CLOSE: 0.0, HOLDS: 0.0}
+    p = _perception_with(lab, "cup", (0.0, 0.0, 0.5), grasp=crop)
+    try:
+        arm.closed_at = grip.copy()
+        checks._note_grasp()
+        assert checks.in_hand[1] == "screwdriver"
+        values = {held: 0.05, Atom("holding", ("robot", "spanner")): 0.0}
+        checks._held_values(list(values), p, values)
+        assert values[held] == pytest.approx(0.9 * 0.8) and values[Atom("holding", ("robot", "spanner"))] == 0.0
+        checks.seen["screwdriver"] = grip + np.array([0.0, 0.0, 0.5])  # seen again at the stowed hand: still the one
+        checks._note_grasp()
+        assert checks.in_hand[1] == "screwdriver"
+        empty = _perception_with(lab, "cup", (0.0, 0.0, 0.5), grasp=crop | {"empty": 0.95, "hammer": 0.05})
+        values = {held: 0.0}
+        checks._held_values([held], empty, values)
+        assert values[held] == pytest.approx(0.9 * 0.05)  # a slip: the crop says the hand is empty, and so it stays
+        # the fingers open at the person's hand: the crop shows that hand holding something, so it is the screwdriver
+        arm.closed_at = None
+        checks._note_grasp()
+        assert checks.in_hand is None and checks.let_go == "screwdriver"
+        given = crop | {"empty": 0.3, CLOSE: 0.9, HOLDS: 0.8}
+        at_person = _perception_with(lab, "cup", (0.0, 0.0, 0.5), grasp=given)
+        at_person.objects["robothand"].open = True
+        theirs = Atom("holding", ("person", "screwdriver"))
+        values = {theirs: 0.0, Atom("holding", ("person", "cup")): 0.0}
+        checks._held_values(list(values), at_person, values)
+        assert values[theirs] == pytest.approx(0.9 * 0.9 * 0.8) and values[Atom("holding", ("person", "cup"))] == 0.0
+        arm.closed_at = grip + 5.0  # closing somewhere nothing was seen: no item is known to be held
+        checks._note_grasp()
+        assert checks.in_hand[1] is None and checks.let_go is None
+    finally:
+        arm.closed_at = None

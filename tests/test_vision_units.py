@@ -643,6 +643,54 @@ def test_the_robots_own_hand_is_certain_where_its_arm_puts_it():
     rgb, depth = np.zeros((240, 320, 3), np.uint8), np.ones((240, 320))
     at_hand = perc.perceive(frames, [rgb], [depth], pose, Flat(), own_hand=grasp_point)
     assert at_hand.objects["robothand"].prob == 1.0
-    elsewhere = perc.perceive(frames, [rgb], [depth], pose, Flat(), own_hand=np.array([1.0, 0.5, 1.0]))  # 150 px to the left
-    assert elsewhere.objects["robothand"].prob == pytest.approx(0.62, abs=0.05)
-    assert perc.perceive(frames, [rgb], [depth], pose, Flat()).objects["robothand"].prob == elsewhere.objects["robothand"].prob
+    without_arm = perc.perceive(frames, [rgb], [depth], pose, Flat()).objects["robothand"]
+    assert without_arm.prob == pytest.approx(0.62, abs=0.05) and without_arm.box == hand_box
+    # the arm puts its hand 150 px to the left, where the detector found none: the hand's box is drawn there
+    elsewhere = perc.perceive(frames, [rgb], [depth], pose, Flat(), own_hand=np.array([1.0, 0.5, 1.0])).objects["robothand"]
+    assert elsewhere.prob == 1.0
+    half = 0.5 * perc.HAND_SIZE * pose.fx / 1.0
+    assert elsewhere.box == pytest.approx((0.0, 119.5 - half, 9.5 + half, 119.5 + half))  # clipped to the image
+    # ... unless something nearer hides it there, or it is out of the picture: then the detector's box stays
+    near = depth.copy()
+    near[:, :60] = 0.5
+    hidden = perc.perceive(frames, [rgb], [near], pose, Flat(), own_hand=np.array([1.0, 0.5, 1.0])).objects["robothand"]
+    out_of_view = perc.perceive(frames, [rgb], [depth], pose, Flat(), own_hand=np.array([1.0, 2.0, 1.0])).objects["robothand"]
+    for kept in (hidden, out_of_view):
+        assert kept.box == hand_box and kept.prob == without_arm.prob
+    # a hand within the sensor's least range reads no depth: it is not hidden for that
+    blind = np.zeros_like(depth)
+    assert perc.perceive(frames, [rgb], [blind], pose, Flat(), own_hand=np.array([1.0, 0.5, 1.0])).objects["robothand"].prob == 1.0
+
+
+def test_an_open_hand_holds_nothing_and_what_it_let_go_of_is_in_the_persons_hand():
+    from vexm_bt.vision import perception as perc
+    from vexm_bt.vision.grasp import CLOSE, HOLDS
+
+    pose = pose_along_x()
+
+    class Flat:
+        def segment(self, cls, box, rgb, depth, sal):
+            x0, y0, x1, y1 = (int(v) for v in box)
+            us, vs = np.meshgrid(np.arange(x0, x1), np.arange(y0, y1))
+            return Segment(np.ones((y1 - y0, x1 - x0)), np.ones((y1 - y0, x1 - x0)), us.ravel(), vs.ravel(), np.ones(us.size))
+
+    class Crop:  # after a hand-over the crop sees the item beside the gripper and calls the hand holding
+        def of_box(self, rgbs, box):
+            return {"empty": 0.1, "cup": 0.9, CLOSE: 0.95, HOLDS: 0.9}
+
+    hand_box, cup_box = (140.0, 100.0, 180.0, 140.0), (125.0, 105.0, 150.0, 135.0)
+    frames = [frame([hand_box, cup_box], ["robothand_empty", "cup"], [0.9, 0.8])]
+    rgb, depth = np.zeros((240, 320, 3), np.uint8), np.ones((240, 320))
+    model = RelationModel({}, {}, {})
+    atoms = [Atom("holding", ("robot", "cup")), Atom("free", ("robot", "robothand")), Atom("holding", ("person", "cup")),
+             Atom("free", ("person", "hand"))]
+    readings = {}
+    for opened in (False, True):
+        p = perc.perceive(frames, [rgb], [depth], pose, Flat(), Crop(), own_hand=np.array([1.0, 0.0, 1.0]), own_hand_open=opened)
+        assert p.objects["robothand"].open is opened
+        readings[opened] = model.probabilities(atoms, p)
+    closed, opened = readings[False], readings[True]
+    assert closed[atoms[0]] > 0.5 and closed[atoms[2]] < 0.5  # the crop alone: the robot still holds the cup
+    assert opened[atoms[0]] == 0.0 and opened[atoms[1]] == 1.0  # open fingers hold nothing
+    # the person's hand at the gripper holds what is there, and the cup lies at the hand
+    assert opened[atoms[2]] == pytest.approx(0.95 * 0.9 * 0.8) and opened[atoms[3]] == pytest.approx(0.95 - 0.95 * 0.9)

@@ -229,6 +229,9 @@ class SimArm(_Device, Arm):
         super().__init__(scene, poll_dt)
         self.limits = limits or sim_arm_limits()
         self.hand_speed = 1.2  # rad/s of the fingers
+        # where the grasp point was (world frame) when the fingers were last told to close; None once told to open:
+        # the arm's own record of where it took hold (the vision checks ask the stream what it saw there)
+        self.closed_at: np.ndarray | None = None
 
     def _set(self, q) -> None:
         self.scene.robot.set_arm(q)
@@ -269,6 +272,7 @@ class SimArm(_Device, Arm):
         # fingers stop on what they hold
         target = rb.FINGER_CLOSED * (0.6 if self.scene.held_by("robot") else 1.0) if closed else rb.FINGER_OPEN
         body = self.scene.robot
+        self.closed_at = body.tcp().copy() if closed else None
         return _JointMove(self, lambda: (body.fingers(),), lambda q: body.set_fingers(q[0]), (target,), self.hand_speed,
                           "close hand" if closed else "open hand")
 

@@ -20,6 +20,8 @@ from vexm_bt.vision.segment import Segment, Segmenter, saliency
 
 HANDS = {"robothand": ("robothand_empty", "robothand_holding"), "hand": ("hand_empty", "hand_holding")}
 OWN_HAND_MARGIN = 0.15  # of the box's size on each side: the arm's forward kinematics may put the grasp point at the edge
+HAND_SIZE = 0.11  # m: the robot hand's box at its depth (the median of the true boxes in random views)
+HAND_DEPTH, HAND_HIDDEN = 0.1, 0.5  # the hand is hidden where this share of its box reads nearer than it by this
 IGNORED = ("distractor",)
 
 
@@ -32,6 +34,7 @@ class PerceivedObject:
     geometry: ObjectGeometry
     holding: float | None = None  # hands only: probability that the hand holds something
     grasp: dict[str, float] | None = None  # the robot's hand, with a grasp classifier: P(empty), P(item) from its crop
+    open: bool = False  # the robot's own hand with its fingers open (the arm says so): it holds nothing
 
 
 @dataclasses.dataclass
@@ -73,17 +76,27 @@ def merge_hands(stable: Sequence[StableBox]) -> list[tuple[str, StableBox, float
 
 
 def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], depths: Sequence[np.ndarray], pose: CameraPose,
-             segmenter: Segmenter, grasp=None, own_hand: np.ndarray | None = None) -> Perception:
+             segmenter: Segmenter, grasp=None, own_hand: np.ndarray | None = None, own_hand_open: bool = False) -> Perception:
     """Stable boxes over the buffer, each segmented (eq. 2) in the frame it came from and back-projected. With a
     grasp classifier (vexm_bt/vision/grasp.py) the robot's hand's crop says what it holds, and its holding
     probability is 1 - P(empty). ``own_hand``: where the arm's forward kinematics puts the robot's grasp point
     (base frame); a robot-hand box around its pixel is the robot's own hand for certain (p = 1), whatever the
-    detector's confidence: the robot knows where its hand is, the pixels say what is in it."""
+    detector's confidence: the robot knows where its hand is, the pixels say what is in it; where the detector
+    finds no robot hand there, the box is drawn around that pixel (:func:`kinematic_hand_box`). ``own_hand_open``: the
+    arm's fingers are open, so that hand holds nothing, whatever its crop shows (after a hand-over the crop sees
+    the item in the person's hand beside the gripper and cannot tell whose hand it is in)."""
     stable = stable_boxes(frames)
     h, w = depths[0].shape
     saliencies: dict[int, np.ndarray] = {}
     objects = {}
-    for name, sb, holding in merge_hands(stable):
+    hands = merge_hands(stable)
+    pixel = pose.project(own_hand) if own_hand is not None else None
+    if pixel is not None and not any(n == "robothand" and _box_holds(sb.box, pixel) for n, sb, _ in hands):
+        # the detector missed the robot's own hand (or put it elsewhere): where the arm puts it is its box
+        box = kinematic_hand_box(pixel, depths[-1], pose)
+        if box is not None:
+            hands = [x for x in hands if x[0] != "robothand"] + [("robothand", StableBox("robothand", box, 1.0, len(frames) - 1), 0.5)]
+    for name, sb, holding in hands:
         f = sb.frame
         if f not in saliencies:
             saliencies[f] = saliency(frames[f].features, (w, h))
@@ -93,9 +106,30 @@ def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], dept
         contents = grasp.of_box(rgbs, sb.box) if grasp is not None and name == "robothand" else None
         if contents is not None:
             holding = 1.0 - contents["empty"]
-        prob = 1.0 if name == "robothand" and own_hand is not None and _box_holds(sb.box, pose.project(own_hand)) else sb.prob
-        objects[name] = PerceivedObject(name, prob, sb.box, seg, geom, holding, contents)
+        own = name == "robothand" and pixel is not None and _box_holds(sb.box, pixel)
+        if own and own_hand_open:
+            holding = 0.0
+        prob = 1.0 if own else sb.prob
+        objects[name] = PerceivedObject(name, prob, sb.box, seg, geom, holding, contents, own and own_hand_open)
     return Perception(objects, pose, (w, h))
+
+
+def kinematic_hand_box(pixel: tuple[float, float, float], depth: np.ndarray, pose: CameraPose) -> tuple | None:
+    """The robot hand's box where the arm's kinematics puts its grasp point: a square of HAND_SIZE at that depth
+    around its pixel; None where it lies outside the image or something nearer hides it (HAND_HIDDEN of the box's
+    depth readings nearer than the hand by HAND_DEPTH; a hand within the sensor's least range gives no reading,
+    and the open fingers show what lies behind)."""
+    u, v, d = pixel
+    h, w = depth.shape
+    if not (d > 0 and 0 <= u < w and 0 <= v < h):
+        return None
+    half = 0.5 * HAND_SIZE * pose.fx / d
+    x0, y0, x1, y1 = max(0.0, u - half), max(0.0, v - half), min(float(w), u + half), min(float(h), v + half)
+    patch = depth[int(y0):int(np.ceil(y1)), int(x0):int(np.ceil(x1))]
+    readings = patch[patch > 0]
+    if readings.size and np.mean(readings < d - HAND_DEPTH) >= HAND_HIDDEN:
+        return None
+    return (x0, y0, x1, y1)
 
 
 def _box_holds(box: Sequence[float], pixel: tuple[float, float, float]) -> bool:

@@ -188,6 +188,9 @@ class RelationModel:
                 continue
             if pred == "holding":
                 hand = p.objects.get(AGENT_HAND.get(atom.args[0], ""))
+                if hand is not None and hand.open:  # fingers open: the hand holds nothing
+                    out[atom] = 0.0
+                    continue
                 if hand is not None and hand.grasp is not None:  # what the hand's crop shows (grasp.py)
                     item = p.objects.get(atom.args[1])
                     out[atom] = hand.prob * holding_probability(hand.grasp, atom.args[1], item.box if item else None,
@@ -229,21 +232,33 @@ OPENABLE = lab().openable
 
 def _person_hand_at_gripper(atom: Atom, p) -> float | None:
     """Free(person, hand) and Holding(person, x) where the crop of the robot's hand shows the person's hand at the
-    gripper (P(close) >= 0.5); None elsewhere (the hands detector's person's hand says). One item is at the gripper
-    and it is in one hand: the person holds it where the crop says their hand holds something and the robot's
-    does not, P(holds) P(empty); Free(person, hand) = P(close) (1 - that), Holding(person, x) = P(close) times that
-    times p(x) for an item the detector finds at the hand."""
+    gripper (P(close) >= 0.5); None elsewhere (the hands detector's person's hand says). Free(person, hand) =
+    1 - P(given) (see :func:`given_at_gripper`), Holding(person, x) = P(given) p(x) for an item the detector
+    finds at either hand (a robot that let go draws its hand back, so the item is at the person's hand beside
+    the crop)."""
     if atom.predicate not in ("free", "holding") or atom.args[0] != "person":
         return None
+    given = given_at_gripper(p)
+    if given is None:
+        return None
+    own = p.objects["robothand"]
+    if atom.predicate == "free":
+        return own.prob * own.grasp[CLOSE] - given if atom.args[1] == "hand" else None
+    item, person_hand = p.objects.get(atom.args[1]), p.objects.get("hand")
+    hands = [own.box] + ([person_hand.box] if person_hand is not None else [])
+    return given * item.prob if item is not None and any(at_hand(item.box, box) for box in hands) else 0.0
+
+
+def given_at_gripper(p) -> float | None:
+    """P(the person's hand at the robot's gripper holds the item there), or None where the robot hand's crop
+    does not show the person's hand at the gripper (P(close) < 0.5). One item is at the gripper and it is in one
+    hand: the person holds it where the crop says their hand holds something and the robot's does not,
+    P(close) P(holds) P(empty) (P(empty) = 1 where the arm says its fingers are open)."""
     own = p.objects.get("robothand")
     crop = own.grasp if own is not None else None
     if crop is None or HOLDS not in crop or crop[CLOSE] < 0.5:
         return None
-    near, passed = own.prob * crop[CLOSE], crop[HOLDS] * crop["empty"]
-    if atom.predicate == "free":
-        return near * (1.0 - passed) if atom.args[1] == "hand" else None
-    item = p.objects.get(atom.args[1])
-    return near * passed * item.prob if item is not None and at_hand(item.box, own.box) else 0.0
+    return own.prob * crop[CLOSE] * crop[HOLDS] * (1.0 if own.open else crop["empty"])
 
 
 def candidate_atoms(names, perceived) -> list[Atom]:

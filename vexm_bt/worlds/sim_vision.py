@@ -27,7 +27,7 @@ from vexm_bt.robot.map_reads import distance_to, rests_on, share_in_box
 from vexm_bt.vision.geometry import CameraPose
 from vexm_bt.vision.grasp import at_hand
 from vexm_bt.vision.perception import mental_map
-from vexm_bt.vision.relations import candidate_atoms
+from vexm_bt.vision.relations import candidate_atoms, given_at_gripper
 from vexm_bt.vision.stream import Channel, VisualStream, same_pose
 from vexm_bt.worlds.check_focus import LANDMARKS, focus_of, support_of
 
@@ -35,6 +35,7 @@ PLACE_OF = ("on", "inside", "holding")  # where an item is: on a surface, in a c
 SEEN = 0.5  # an object's detection probability from which its relations count as seen, in a repair
 MAX_MAPS = 400  # per run: a long run with many failures still writes a bounded folder
 AIM_TOLERANCE = 0.05  # rad: a head this close to the focus already looks at it
+GRASP_REACH = 0.15  # m: an item last seen this close to where the fingers closed is the one they took
 
 
 class VisionChecks:
@@ -47,6 +48,9 @@ class VisionChecks:
         self.map_dir: Path | None = None  # where mental maps go (the run folder's mental_maps/), None: nowhere
         self.maps_written = 0
         self.seen: dict[str, np.ndarray] = {}  # item -> world point where the stream last saw it (odometry + depth)
+        self.seen_p: dict[str, float] = {}  # item -> its detection probability there
+        self.in_hand: tuple[np.ndarray, str | None] | None = None  # where the hand closed, the item seen there
+        self.let_go: str | None = None  # the item the hand held when the fingers last opened
         # the robot's map of the lab: the fixed landmarks' footprints (the person moves: pixels find them)
         self.footprints = {n: prop.rect for n, prop in lab.scene.layout.props.items() if n not in ("person", "floor")}
         # the map's container insides (world boxes), and its fixed furniture as the search environment's boxes
@@ -55,6 +59,7 @@ class VisionChecks:
         if stream is not None:  # the arm's joints say where the robot's own hand is (the sim's body is its kinematics)
             body = lab.scene.robot
             stream.own_hand = lambda: body.to_base(body.tcp())
+            stream.own_hand_open = lambda: not lab.rig.arm.state().hand_closed  # and its fingers whether it is open
 
     def _write_map(self, tag: str) -> None:
         """A mental map of the last channel: written for failing checks and search steps, the moments worth seeing."""
@@ -96,6 +101,7 @@ class VisionChecks:
         for name, obj in perception.objects.items():
             if name not in LANDMARKS and name not in ("robothand", "hand") and obj.prob >= 0.5 and obj.geometry.has_points:
                 self.seen[name] = body.to_world(np.median(obj.geometry.points, axis=0))
+                self.seen_p[name] = obj.prob
 
     def _look_point(self, focus: str, atoms: Sequence[Atom]) -> np.ndarray | None:
         body = self.lab.scene.robot
@@ -137,11 +143,13 @@ class VisionChecks:
         hold there are read again, each group in a view of what they are about (the own hand, a landmark,
         the person), then the head turns back. What is expected absent and not in view counts as absent."""
         self._fill()
+        self._note_grasp()  # before this view's sightings move the held item's last-seen place to the hand
         first = self.stream.open_channel(atoms)
         self._remember(first.perception)
         values = dict(first.V)
         wanted = [a for k, a in enumerate(atoms) if expected is None or expected[k]]
         self._map_values(wanted, first.perception, values)
+        self._held_values(atoms, first.perception, values)
         values.update(self._place_values(atoms, values, first.perception))
         groups: dict[str, list[Atom]] = {}
         for k, atom in enumerate(atoms):
@@ -159,6 +167,7 @@ class VisionChecks:
                     self._remember(channel.perception)
                     values.update(channel.V)
                     self._map_values(group, channel.perception, values)
+                    self._held_values(group, channel.perception, values)
         finally:
             if max(abs(a - b) for a, b in zip(body.head(), saved)) > 1e-6:
                 self._move_head(*saved)
@@ -171,7 +180,7 @@ class VisionChecks:
         box or rest on that support (vexm_bt/robot/map_reads.py), else what the relation network read. The network
         has few views of items in the open toolbox or on the floor to learn from; the points and the map say it
         directly. Only ever raised, and only for the atoms given (a check passes the ones it expects to hold); never
-        On for an item whose box lies at the robot's hand (see :meth:`_held`)."""
+        On for an item whose box lies at the robot's hand (see :meth:`_at_robot_hand`)."""
         if perception is None:
             return
         odo = self.lab.rig.base.odometry()
@@ -191,11 +200,44 @@ class VisionChecks:
             if agrees:
                 values[atom] = max(values.get(atom, 0.0), obj.prob)
 
+    def _note_grasp(self) -> None:
+        """Which item the fingers closed on, once per closing (see :meth:`_held_values`)."""
+        closed_at = self.lab.rig.arm.closed_at
+        if closed_at is None:
+            if self.in_hand is not None:
+                self.let_go = self.in_hand[1]
+            self.in_hand = None
+        elif self.in_hand is None or self.in_hand[0] is not closed_at:
+            self.let_go = None
+            near = [(self.seen_p[name], name) for name, point in self.seen.items()
+                    if float(np.linalg.norm(point - closed_at)) <= GRASP_REACH]
+            self.in_hand = (closed_at, max(near)[1] if near else None)
+
+    def _held_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
+        """Holding(robot, x) for the item the hand closed on: whether the hand holds something is its crop's to say
+        (grasp.py), which item it is the stream remembers: the item it last saw within GRASP_REACH of the point
+        where the arm says its fingers closed (the most probable of them where two names were seen there: the
+        detector may call one screwdriver a spanner too), kept while they stay closed. The crop alone misnames a
+        held screwdriver as a hammer (their handles alike, the rest hidden by the fingers); a slip still reads
+        as an empty hand. Likewise Holding(person, x) for the item the fingers let go of, where the crop shows the
+        person's hand at the gripper holding something (relations.given_at_gripper): the detector often misses a
+        small item in the person's fingers. Only ever raised."""
+        item = self.in_hand[1] if self.in_hand is not None else None
+        hand = perception.objects.get("robothand") if perception is not None else None
+        if hand is None or hand.grasp is None:
+            return
+        given = given_at_gripper(perception) if self.let_go is not None else None
+        for atom in atoms:
+            if atom.predicate == "holding" and atom.args == ("robot", item) and not hand.open:
+                values[atom] = max(values.get(atom, 0.0), hand.prob * (1.0 - hand.grasp["empty"]))
+            elif atom.predicate == "holding" and atom.args == ("person", self.let_go) and given is not None:
+                values[atom] = max(values.get(atom, 0.0), given)
+
     def _rests_on(self, atom: Atom, obj, prop, pose, perception) -> bool:
         """Whether the points of the item of ``atom`` (on(item, prop)) rest on one of the prop's supports, the
         item neither in a container nor at the robot's hand."""
         return (rests_on(obj.geometry.points, pose, prop.supports()) and not self._in_a_container(obj, pose)
-                and not self._held(atom, perception))
+                and not self._at_robot_hand(atom.args[0], perception))
 
     def _in_a_container(self, obj, pose) -> bool:
         return any(share_in_box(obj.geometry.points, pose, *inner) >= 0.5 for inner in self.insides)
@@ -287,10 +329,10 @@ class VisionChecks:
                                  depth_range=(camera.min_depth, camera.max_depth))
 
     @staticmethod
-    def _held(atom: Atom, perception) -> bool:
-        """Whether the atom is about an item that may be in the robot's hand: its box lies at the hand's (an item
-        the hand holds rests on nothing, and its box holds the floor or the table behind it: those points lie)."""
-        hand, item = perception.objects.get("robothand"), perception.objects.get(atom.args[0]) if atom.args else None
+    def _at_robot_hand(name: str, perception) -> bool:
+        """Whether the item may be in the robot's hand: its box lies at the hand's (an item the hand holds rests
+        on nothing, and its box holds the floor or the table behind it: those points lie)."""
+        hand, item = perception.objects.get("robothand"), perception.objects.get(name)
         return hand is not None and item is not None and hand.prob >= 0.5 and at_hand(item.box, hand.box)
 
     def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
