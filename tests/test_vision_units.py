@@ -694,3 +694,13 @@ def test_an_open_hand_holds_nothing_and_what_it_let_go_of_is_in_the_persons_hand
     assert opened[atoms[0]] == 0.0 and opened[atoms[1]] == 1.0  # open fingers hold nothing
     # the person's hand at the gripper holds what is there, and the cup lies at the hand
     assert opened[atoms[2]] == pytest.approx(0.95 * 0.9 * 0.8) and opened[atoms[3]] == pytest.approx(0.95 - 0.95 * 0.9)
+
+
+def test_the_stream_takes_the_cores_it_is_given(monkeypatch):
+    from vexm_bt.vision.stream import DEFAULT_THREADS, free_cores
+
+    for value, cores in (("1", 1), ("3", 3), ("", DEFAULT_THREADS), ("0", DEFAULT_THREADS), ("two", DEFAULT_THREADS)):
+        monkeypatch.setenv("OMP_NUM_THREADS", value)
+        assert free_cores() == cores
+    monkeypatch.delenv("OMP_NUM_THREADS")
+    assert free_cores() == DEFAULT_THREADS

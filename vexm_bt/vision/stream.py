@@ -10,6 +10,7 @@ runs a frame through them.
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -28,6 +29,7 @@ from vexm_bt.vision.segment import FILE as DPM_FILE
 from vexm_bt.vision.segment import Segmenter
 
 DEFAULT_BUFFER = 3
+DEFAULT_THREADS = 2
 
 
 @dataclasses.dataclass
@@ -44,12 +46,12 @@ class Channel:
 class VisualStream:
     """The models of the visual stream, loaded from ``models_dir``; ``buffer`` is L, the frames per channel."""
 
-    def __init__(self, models_dir: Path | None = None, buffer: int = DEFAULT_BUFFER, threads: int | None = 2,
+    def __init__(self, models_dir: Path | None = None, buffer: int = DEFAULT_BUFFER, threads: int | None = None,
                  with_relations: bool = True):
         if buffer < 1:
             raise ValueError("the frame buffer needs at least one frame")
         folder = Path(models_dir or model_files.MODELS_DIR)
-        self.detectors = Detectors(folder, threads=threads)
+        self.detectors = Detectors(folder, threads=threads or free_cores())
         self.segmenter = Segmenter.load(folder / DPM_FILE)
         self.grasp = grasp.load(folder)  # None: the hands model's holding share says whether the hand holds
         # the relation model is trained on this stream's perceptions, so training builds the stream without it
@@ -102,6 +104,12 @@ class VisualStream:
         t2 = time.perf_counter()
         return Channel(u, list(self.frames), values, perception,
                        {"segment_ms": (t1 - t0) * 1000, "relations_ms": (t2 - t1) * 1000})
+
+
+def free_cores() -> int:
+    """The cores the models may use: OMP_NUM_THREADS where it is set (a run beside a training job gets 1), else 2."""
+    value = os.environ.get("OMP_NUM_THREADS", "")
+    return int(value) if value.isdigit() and int(value) > 0 else DEFAULT_THREADS
 
 
 def same_pose(a: CameraPose, b: CameraPose, tol: float = 1e-3) -> bool:
