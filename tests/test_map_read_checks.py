@@ -82,6 +82,12 @@ def test_only_the_atoms_given_are_raised_and_a_held_item_rests_on_nothing(lab):
     away = _perception_with(lab, "cup", (x, y, 0.0), box=(10.0, 200.0, 30.0, 230.0), grasp=holding)
     assert not VisionChecks._at_robot_hand("cup", away)
     assert not VisionChecks._at_robot_hand("cup", _perception_with(lab, "cup", (x, y, 0.0)))  # no hand in view
+    let_go = _perception_with(lab, "cup", (x, y, 0.0), grasp=holding)
+    let_go.objects["robothand"].open = True  # the fingers opened: the cup below them rests where its points say
+    assert not VisionChecks._at_robot_hand("cup", let_go)
+    values = {on_floor: 0.1}
+    checks._map_values([on_floor], let_go, values)
+    assert values[on_floor] == pytest.approx(0.8)
 
 
 def test_inside_the_toolbox_is_not_on_the_floor(lab):

@@ -650,13 +650,13 @@ def test_the_robots_own_hand_is_certain_where_its_arm_puts_it():
     assert elsewhere.prob == 1.0
     half = 0.5 * perc.HAND_SIZE * pose.fx / 1.0
     assert elsewhere.box == pytest.approx((0.0, 119.5 - half, 9.5 + half, 119.5 + half))  # clipped to the image
-    # ... unless something nearer hides it there, or it is out of the picture: then the detector's box stays
+    # ... unless something nearer hides it there, or it is out of the picture: then no robot hand is in view
     near = depth.copy()
     near[:, :60] = 0.5
-    hidden = perc.perceive(frames, [rgb], [near], pose, Flat(), own_hand=np.array([1.0, 0.5, 1.0])).objects["robothand"]
-    out_of_view = perc.perceive(frames, [rgb], [depth], pose, Flat(), own_hand=np.array([1.0, 2.0, 1.0])).objects["robothand"]
-    for kept in (hidden, out_of_view):
-        assert kept.box == hand_box and kept.prob == without_arm.prob
+    hidden = perc.perceive(frames, [rgb], [near], pose, Flat(), own_hand=np.array([1.0, 0.5, 1.0])).objects.get("robothand")
+    out_of_view = perc.perceive(frames, [rgb], [depth], pose, Flat(), own_hand=np.array([1.0, 2.0, 1.0])).objects.get("robothand")
+    for unseen in (hidden, out_of_view):
+        assert unseen is None  # and the detector's box is something else: the robot has one hand
     # a hand within the sensor's least range reads no depth: it is not hidden for that
     blind = np.zeros_like(depth)
     assert perc.perceive(frames, [rgb], [blind], pose, Flat(), own_hand=np.array([1.0, 0.5, 1.0])).objects["robothand"].prob == 1.0

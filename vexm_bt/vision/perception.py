@@ -82,7 +82,8 @@ def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], dept
     probability is 1 - P(empty). ``own_hand``: where the arm's forward kinematics puts the robot's grasp point
     (base frame); a robot-hand box around its pixel is the robot's own hand for certain (p = 1), whatever the
     detector's confidence: the robot knows where its hand is, the pixels say what is in it; where the detector
-    finds no robot hand there, the box is drawn around that pixel (:func:`kinematic_hand_box`). ``own_hand_open``: the
+    finds no robot hand there, the box is drawn around that pixel (:func:`kinematic_hand_box`), and a robot-hand
+    box elsewhere is dropped (the hand out of view or hidden is not in the picture). ``own_hand_open``: the
     arm's fingers are open, so that hand holds nothing, whatever its crop shows (after a hand-over the crop sees
     the item in the person's hand beside the gripper and cannot tell whose hand it is in)."""
     stable = stable_boxes(frames)
@@ -92,10 +93,12 @@ def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], dept
     hands = merge_hands(stable)
     pixel = pose.project(own_hand) if own_hand is not None else None
     if pixel is not None and not any(n == "robothand" and _box_holds(sb.box, pixel) for n, sb, _ in hands):
-        # the detector missed the robot's own hand (or put it elsewhere): where the arm puts it is its box
+        # the robot has one hand and its arm says where: a robot-hand box elsewhere is something else, and where
+        # the detector missed the hand in view its box is drawn around that pixel
+        hands = [x for x in hands if x[0] != "robothand"]
         box = kinematic_hand_box(pixel, depths[-1], pose)
         if box is not None:
-            hands = [x for x in hands if x[0] != "robothand"] + [("robothand", StableBox("robothand", box, 1.0, len(frames) - 1), 0.5)]
+            hands.append(("robothand", StableBox("robothand", box, 1.0, len(frames) - 1), 0.5))
     for name, sb, holding in hands:
         f = sb.frame
         if f not in saliencies:

@@ -331,9 +331,10 @@ class VisionChecks:
     @staticmethod
     def _at_robot_hand(name: str, perception) -> bool:
         """Whether the item may be in the robot's hand: its box lies at the hand's (an item the hand holds rests
-        on nothing, and its box holds the floor or the table behind it: those points lie)."""
+        on nothing, and its box holds the floor or the table behind it: those points lie), and the fingers are
+        not open (an item just let go of lies below the open hand)."""
         hand, item = perception.objects.get("robothand"), perception.objects.get(name)
-        return hand is not None and item is not None and hand.prob >= 0.5 and at_hand(item.box, hand.box)
+        return hand is not None and item is not None and hand.prob >= 0.5 and not hand.open and at_hand(item.box, hand.box)
 
     def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
         """The probability of every sensed atom about ``names`` over the objects in view."""
