@@ -63,10 +63,10 @@ def test_an_item_on_the_floor_within_reach_raises_on_floor_and_the_floors_closen
     odo = lab.rig.base.odometry()
     at_landmark = any(r.distance(odo.x, odo.y) <= 0.85 for r in checks.footprints.values())
     assert at_landmark  # the robot starts at the door: by the map alone the floor is not close
-    assert checks._place_values([close], {}, None)[close] == 0.0
-    assert checks._place_values([close], {}, p)[close] == pytest.approx(0.8)
+    assert checks._place_values([close], None)[close] == 0.0
+    assert checks._place_values([close], p)[close] == pytest.approx(0.8)
     far = _perception_with(lab, "cup", (*_floor_spot_near_robot(lab, 1.6), 0.0))
-    assert checks._place_values([close], {}, far)[close] == 0.0  # out of reach: an approach is needed
+    assert checks._place_values([close], far)[close] == 0.0  # out of reach: an approach is needed
 
 
 def test_only_the_atoms_given_are_raised_and_a_held_item_rests_on_nothing(lab):

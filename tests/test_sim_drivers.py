@@ -94,6 +94,16 @@ def test_pan_tilt_ranges_and_resolution(scene):
     assert pan == pytest.approx(round(0.3 / res) * res) and abs(pan - 0.3) <= res
     head.set_speed(100.0)
     assert head.speed == head.limits.max_speed
+    # the head at its lowest tilt reads back an angle a hair past the limit (set by a sim helper, or quantised):
+    # turning back to what it read must work (a check that turned back there failed, and a grasp then missed)
+    lim = head.limits
+    scene.robot.set_head(lim.pan_max + 0.4 * lim.resolution, lim.tilt_min - 0.4 * lim.resolution)
+    finish(head.move_to(0.0, 0.0))
+    back = head.move_to(lim.pan_max + 0.4 * lim.resolution, lim.tilt_min - 0.4 * lim.resolution)
+    finish(back)
+    assert back.status is GoalStatus.SUCCEEDED
+    assert lim.tilt_min <= head.state().tilt and head.state().pan <= lim.pan_max  # and it never goes past the range
+    assert head.move_to(0.0, lim.tilt_min - 2 * lim.resolution).poll() is GoalStatus.FAILED
 
 
 def test_camera_reads_a_frame_with_segmentation(scene):

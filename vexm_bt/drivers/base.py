@@ -214,9 +214,12 @@ class PanTilt(Device):
 
     def check_angles(self, pan: float, tilt: float) -> str | None:
         lim = self.limits
-        if not lim.pan_min <= pan <= lim.pan_max:
+        # within half a position step of a limit is at it: angles read back from the unit, quantised to its steps,
+        # may lie a hair outside the range they were clipped to
+        slack = 0.5 * lim.resolution
+        if not lim.pan_min - slack <= pan <= lim.pan_max + slack:
             return f"pan {math.degrees(pan):.1f} deg outside [{math.degrees(lim.pan_min):.1f}, {math.degrees(lim.pan_max):.1f}]"
-        if not lim.tilt_min <= tilt <= lim.tilt_max:
+        if not lim.tilt_min - slack <= tilt <= lim.tilt_max + slack:
             return (
                 f"tilt {math.degrees(tilt):.1f} deg outside [{math.degrees(lim.tilt_min):.1f}, {math.degrees(lim.tilt_max):.1f}]"
             )

@@ -304,8 +304,9 @@ class SimPanTilt(_Device, PanTilt):
         if why:
             return DoneGoal("pan-tilt", why)
         body = self.scene.robot
-        self._goal = _JointMove(self, body.head, lambda q: body.set_head(*q), (self._quantise(pan), self._quantise(tilt)),
-                                self.speed, "pan-tilt")
+        lim = self.limits
+        target = (float(np.clip(self._quantise(pan), lim.pan_min, lim.pan_max)), float(np.clip(self._quantise(tilt), lim.tilt_min, lim.tilt_max)))
+        self._goal = _JointMove(self, body.head, lambda q: body.set_head(*q), target, self.speed, "pan-tilt")
         return self._goal
 
     def point_at(self, point) -> GoalHandle:

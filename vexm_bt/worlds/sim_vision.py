@@ -7,7 +7,7 @@ the actions already point the head at their landmark or item, so the check is re
 current view first; the atoms that do not hold there are read again, each group in a view of what
 it is about: the robot's own hand (where the arm's forward kinematics puts it), an item (where the
 stream last saw it, else the landmark the check puts it on or in), a landmark (where the map has
-it) or the person (where they were last seen); then the head turns back. Every head move goes
+it) or the person (where they were last seen); then the head turns back (or to an item it found). Every head move goes
 through the pan-tilt driver. The robot's own place (CloseTo and InFront of a mapped landmark) is
 read from the base's odometry against the map (vexm_bt/robot/place.py says why). Nothing here
 reads the simulator's ground truth (the look points come from the robot's map, its odometry and
@@ -141,7 +141,8 @@ class VisionChecks:
     def channel(self, atoms: Sequence[Atom], expected: Sequence[bool] | None = None) -> Channel:
         """Read the check in the current view; the atoms expected to hold (all, when not told) that do not
         hold there are read again, each group in a view of what they are about (the own hand, a landmark,
-        the person), then the head turns back. What is expected absent and not in view counts as absent."""
+        the person), then the head turns back, or to where an item the check looked for was found (a grasp
+        reaches for what the camera sees). What is expected absent and not in view counts as absent."""
         self._fill()
         self._note_grasp()  # before this view's sightings move the held item's last-seen place to the hand
         first = self.stream.open_channel(atoms)
@@ -150,7 +151,7 @@ class VisionChecks:
         wanted = [a for k, a in enumerate(atoms) if expected is None or expected[k]]
         self._map_values(wanted, first.perception, values)
         self._held_values(atoms, first.perception, values)
-        values.update(self._place_values(atoms, values, first.perception))
+        values.update(self._place_values(atoms, first.perception))
         groups: dict[str, list[Atom]] = {}
         for k, atom in enumerate(atoms):
             focus = focus_of([atom], self.seen)
@@ -158,7 +159,7 @@ class VisionChecks:
             if focus is not None and wanted and values.get(atom, 0.0) < 0.5 and not place.answers(atom, self.footprints):
                 groups.setdefault(focus, []).append(atom)
         body = self.lab.scene.robot
-        saved = body.head()
+        back_to = body.head()
         try:
             for focus, group in groups.items():
                 if self._aim(focus, atoms):
@@ -168,9 +169,11 @@ class VisionChecks:
                     values.update(channel.V)
                     self._map_values(group, channel.perception, values)
                     self._held_values(group, channel.perception, values)
+                    if any(a.predicate == "found" and values.get(a, 0.0) >= 0.5 for a in group):
+                        back_to = body.head()  # the action that follows works on the item where it was found
         finally:
-            if max(abs(a - b) for a, b in zip(body.head(), saved)) > 1e-6:
-                self._move_head(*saved)
+            if max(abs(a - b) for a, b in zip(body.head(), back_to)) > 1e-6:
+                self._move_head(*back_to)
         self.last = Channel(tuple(atoms), first.F, values, first.perception, first.timings_ms)
         return self.last
 
@@ -242,10 +245,12 @@ class VisionChecks:
     def _in_a_container(self, obj, pose) -> bool:
         return any(share_in_box(obj.geometry.points, pose, *inner) >= 0.5 for inner in self.insides)
 
-    def _place_values(self, atoms: Sequence[Atom], seen: dict[Atom, float], perception=None) -> dict[Atom, float]:
-        """The atoms about the robot's place, from the base's odometry and the map; for the floor the largest of
-        that, what the stream saw, and p(item) of an item in view resting on the floor within ``FLOOR_REACH``
-        (an item lying within reach makes the floor close too: picking it up needs no approach)."""
+    def _place_values(self, atoms: Sequence[Atom], perception=None) -> dict[Atom, float]:
+        """The atoms about the robot's place, from the base's odometry and the map; for the floor the larger of
+        that and p(item) of an item in view resting on the floor within ``FLOOR_REACH`` (an item lying within
+        reach makes the floor close too: picking it up needs no approach), the ground truth's rule. Not the
+        relation network's CloseTo(robot, floor): the floor is in every view, and its 0.95 at a shelf with the
+        dropped item 2 m away planned a grasp from there that could not reach."""
         odo = self.lab.rig.base.odometry()
         pose = (odo.x, odo.y, odo.theta)
         out = {}
@@ -253,7 +258,7 @@ class VisionChecks:
             if place.answers(atom, self.footprints):
                 p = place.probability(atom, pose, self.footprints)
                 if atom.args[1] == "floor":
-                    p = max(p, seen.get(atom, 0.0), self._item_on_floor_within_reach(perception, pose))
+                    p = max(p, self._item_on_floor_within_reach(perception, pose))
                 out[atom] = p
         return out
 
@@ -349,7 +354,7 @@ class VisionChecks:
         # where it is close to nothing, as the ground truth says, and can plan an approach from there)
         around = [*self.footprints, "floor"] if "robot" in names else names
         mine = [Atom(pred, ("robot", n)) for n in around for pred in place.PLACE_PREDICATES]
-        out.update(self._place_values(mine, out, perception))  # it keeps the atoms place answers (mapped landmarks, the floor)
+        out.update(self._place_values(mine, perception))  # it keeps the atoms place answers (mapped landmarks, the floor)
         return out
 
 
