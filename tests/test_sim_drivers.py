@@ -78,8 +78,14 @@ def test_arm_limits_and_joint_speed(scene):
     finish(goal)
     tcp = scene.robot.to_base(scene.robot.tcp()) - np.array(rb.SHOULDER)
     assert np.allclose(tcp, (0.55, 0.0, 0.1), atol=1e-3)
+    assert arm.closed_at is None
     finish(arm.set_hand(True))
     assert arm.state().hand_closed and arm.state().holding is None
+    assert np.allclose(arm.closed_at, scene.robot.tcp())  # where the fingers closed, kept while they stay closed
+    finish(arm.move_cartesian((0.45, 0.0, 0.2)))
+    assert not np.allclose(arm.closed_at, scene.robot.tcp())
+    finish(arm.set_hand(False))
+    assert arm.closed_at is None
 
 
 def test_pan_tilt_ranges_and_resolution(scene):
