@@ -7,11 +7,12 @@ the actions already point the head at their landmark or item, so the check is re
 current view first; the atoms that do not hold there are read again, each group in a view of what
 it is about: the robot's own hand (where the arm's forward kinematics puts it), an item (where the
 stream last saw it, else the landmark the check puts it on or in), a landmark (where the map has
-it) or the person (where they were last seen); then the head turns back (or to an item it found). Every head move goes
-through the pan-tilt driver. The robot's own place (CloseTo and InFront of a mapped landmark) is
-read from the base's odometry against the map (vexm_bt/robot/place.py says why). Nothing here
-reads the simulator's ground truth (the look points come from the robot's map, its odometry and
-what the stream saw).
+it) or the person (where they were last seen); then the head turns back (or to an item it found).
+Every head move goes through the pan-tilt driver. The robot's own place (CloseTo and InFront of a
+mapped landmark) is read from the base's odometry against the map (vexm_bt/robot/place.py says why),
+and its hand's state partly from the arm (where the fingers closed, whether they are open: see
+``_held_values``). Nothing here reads the simulator's ground truth (the look points come from the
+robot's map, its odometry, its arm and what the stream saw).
 """
 
 from __future__ import annotations
