@@ -12,9 +12,9 @@ pytest.importorskip("pybullet")
 
 from tests.test_vision_units import cup_on_table_perception  # noqa: E402
 from vexm_bt.atoms import Atom  # noqa: E402
-from vexm_bt.vision.geometry import ObjectGeometry  # noqa: E402
+from vexm_bt.vision.geometry import CameraPose, ObjectGeometry  # noqa: E402
 from vexm_bt.vision.grasp import CLASSES, CLOSE  # noqa: E402
-from vexm_bt.vision.perception import PerceivedObject  # noqa: E402
+from vexm_bt.vision.perception import PerceivedObject, Perception  # noqa: E402
 from vexm_bt.worlds.sim import SimConfig, SimWorld  # noqa: E402
 from vexm_bt.worlds.sim_vision import VisionChecks  # noqa: E402
 
@@ -159,3 +159,39 @@ def test_the_item_the_fingers_closed_on_is_the_one_held_and_then_the_one_handed_
         assert checks.in_hand[1] is None and checks.let_go is None
     finally:
         arm.closed_at = None
+
+
+def test_the_person_close_by_their_feet_on_the_floor_and_a_filled_container_is_not_empty(lab):
+    checks = VisionChecks(lab, stream=None)
+    seg = cup_on_table_perception().objects["cup"].segment
+    tilt = 0.6  # the head tilted down, as at an approach's standoff
+    pose = CameraPose(290.0, 290.0, 160.0, 120.0, np.array([0.0, 0.0, 1.2]), np.array([math.cos(tilt), 0.0, -math.sin(tilt)]),
+                      np.array([math.sin(tilt), 0.0, math.cos(tilt)]))
+    close = Atom("closeto", ("robot", "person"))
+
+    def with_person(bottom_v: float) -> Perception:
+        box = (120.0, 10.0, 200.0, bottom_v)
+        person = PerceivedObject("person", 0.9, box, seg, ObjectGeometry(box, np.zeros((0, 3)), 0.0, 0.0))
+        return Perception({"person": person}, pose, (320, 240))
+
+    # the rows whose floor point lies within place.CLOSE of the robot's centre, and those beyond
+    rows = [(v, pose.on_floor(160.0, v - 1.0)) for v in range(121, 241)]
+    near_v = next(v for v, pt in rows if pt is not None and math.hypot(pt[0], pt[1]) <= 0.85)
+    far_v = max(v for v, pt in rows if pt is not None and math.hypot(pt[0], pt[1]) > 0.85)
+    values = {close: 0.45}
+    checks._person_values([close], with_person(float(near_v)), values)
+    assert values[close] == pytest.approx(0.9)
+    values = {close: 0.45}
+    checks._person_values([close], with_person(float(far_v)), values)
+    assert values[close] == 0.45  # feet beyond reach: the network's reading stays
+    # near the person the floor is not close (the truth's rule counts the person as a landmark)
+    assert checks._person_close(with_person(float(near_v))) == pytest.approx(0.9)
+    assert checks._person_close(with_person(float(far_v))) == 0.0
+    # Empty(toolbox) can be no likelier than the cup not being in it
+    empty, inside = Atom("empty", ("toolbox",)), Atom("inside", ("cup", "toolbox"))
+    values = {empty: 0.7, inside: 0.8}
+    checks._container_values([empty, inside], values)
+    assert values[empty] == pytest.approx(0.2)
+    values = {empty: 0.7}
+    checks._container_values([empty], values)
+    assert values[empty] == 0.7  # no item read in it: the network's Empty stays

@@ -704,3 +704,16 @@ def test_the_stream_takes_the_cores_it_is_given(monkeypatch):
         assert free_cores() == cores
     monkeypatch.delenv("OMP_NUM_THREADS")
     assert free_cores() == DEFAULT_THREADS
+
+
+def test_a_pixels_ray_meets_the_floor_where_back_projection_puts_it():
+    tilt = 0.5
+    pose = CameraPose(fx=280.0, fy=270.0, cx=160.0, cy=120.0, eye=np.array([0.1, 0.0, 1.2]),
+                      forward=np.array([math.cos(tilt), 0.0, -math.sin(tilt)]), up=np.array([math.sin(tilt), 0.0, math.cos(tilt)]))
+    for u, v in ((160.0, 200.0), (20.0, 239.0), (300.0, 130.0)):
+        point = pose.on_floor(u, v)
+        assert point[2] == pytest.approx(0.0, abs=1e-9)
+        assert pose.project(point)[:2] == pytest.approx((u, v), abs=1e-6)
+    assert pose.on_floor(160.0, 0.0) is None or pose.on_floor(160.0, 0.0)[2] == pytest.approx(0.0)
+    level = pose_along_x()  # looking level: the upper half of the image never meets the floor
+    assert level.on_floor(160.0, 60.0) is None and level.on_floor(160.0, 200.0) is not None

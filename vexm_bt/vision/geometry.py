@@ -53,6 +53,13 @@ class CameraPose:
         v = self.cy - float(rel @ self.up) * self.fy / depth - 0.5
         return u, v, depth
 
+    def on_floor(self, u: float, v: float) -> np.ndarray | None:
+        """Where the ray through pixel (u, v) meets the floor (z = 0, base frame), or None where it does not."""
+        ray = self.forward + (u + 0.5 - self.cx) / self.fx * self.right - (v + 0.5 - self.cy) / self.fy * self.up
+        if ray[2] >= -1e-9:
+            return None
+        return self.eye - self.eye[2] / ray[2] * ray
+
     def back_project(self, us: np.ndarray, vs: np.ndarray, depth: np.ndarray) -> np.ndarray:
         """(n, 3) base-frame points of pixels (u right, v down) with axial depths (m)."""
         x = (us + 0.5 - self.cx) * depth / self.fx

@@ -152,6 +152,8 @@ class VisionChecks:
         wanted = [a for k, a in enumerate(atoms) if expected is None or expected[k]]
         self._map_values(wanted, first.perception, values)
         self._held_values(atoms, first.perception, values)
+        self._person_values(wanted, first.perception, values)
+        self._container_values(atoms, values)
         values.update(self._place_values(atoms, first.perception))
         groups: dict[str, list[Atom]] = {}
         for k, atom in enumerate(atoms):
@@ -170,6 +172,8 @@ class VisionChecks:
                     values.update(channel.V)
                     self._map_values(group, channel.perception, values)
                     self._held_values(group, channel.perception, values)
+                    self._person_values(group, channel.perception, values)
+                    self._container_values(atoms, values)
                     if any(a.predicate == "found" and values.get(a, 0.0) >= 0.5 for a in group):
                         back_to = body.head()  # the action that follows works on the item where it was found
         finally:
@@ -237,6 +241,36 @@ class VisionChecks:
             elif atom.predicate == "holding" and atom.args == ("person", self.let_go) and given is not None:
                 values[atom] = max(values.get(atom, 0.0), given)
 
+    @staticmethod
+    def _person_close(perception) -> float:
+        """p(person) where the person's feet stand within place.CLOSE of the robot's centre, by where the bottom of
+        their box meets the floor; a box cut off by the image's bottom edge has the feet nearer still (0: too far or
+        not told). At an approach's standoff the person is inside the depth sensor's least range, so their box's
+        points are the wall behind, and the relation network read CloseTo(robot, person) 0.27-0.5 there."""
+        person = perception.objects.get("person") if perception is not None else None
+        if person is None:
+            return 0.0
+        x0, _, x1, y1 = person.box
+        feet = perception.pose.on_floor(0.5 * (x0 + x1), y1 - 1.0)
+        return person.prob if feet is not None and float(np.hypot(feet[0], feet[1])) <= place.CLOSE else 0.0
+
+    def _person_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
+        """CloseTo(robot, person) raised by :meth:`_person_close` (only for the atoms given: those expected)."""
+        for atom in atoms:
+            if atom == Atom("closeto", ("robot", "person")):
+                values[atom] = max(values.get(atom, 0.0), self._person_close(perception))
+
+    @staticmethod
+    def _container_values(atoms: Sequence[Atom], values: dict[Atom, float]) -> None:
+        """Empty(c) no higher than 1 - Inside(x, c) for an item the same check reads in it: the network reads
+        Empty from its own Inside, and a toolbox just filled read empty at 0.5-0.75 while the map read the item
+        in it."""
+        for atom in atoms:
+            if atom.predicate == "empty":
+                inside = [v for a, v in values.items() if a.predicate == "inside" and a.args[1:] == atom.args]
+                if inside:
+                    values[atom] = min(values.get(atom, 1.0), 1.0 - max(inside))
+
     def _rests_on(self, atom: Atom, obj, prop, pose, perception) -> bool:
         """Whether the points of the item of ``atom`` (on(item, prop)) rest on one of the prop's supports, the
         item neither in a container nor at the robot's hand."""
@@ -258,8 +292,8 @@ class VisionChecks:
         for atom in atoms:
             if place.answers(atom, self.footprints):
                 p = place.probability(atom, pose, self.footprints)
-                if atom.args[1] == "floor":
-                    p = max(p, self._item_on_floor_within_reach(perception, pose))
+                if atom.args[1] == "floor":  # the person counts as a landmark here, as in the truth's rule
+                    p = max(min(p, 1.0 - self._person_close(perception)), self._item_on_floor_within_reach(perception, pose))
                 out[atom] = p
         return out
 
