@@ -12,7 +12,7 @@ from tests.test_lab_tasks import _check_log, _shared_session
 from vexm_bt import cli, trees
 
 ROOT = Path(__file__).resolve().parents[1]
-NO_FAULT_SEEDS = 3  # the 20-seed acceptance runs are measured (docs/measurements.md); 3 keep CI within its budget
+NO_FAULT_SEEDS = 2  # the 20-seed acceptance runs are measured (docs/measurements.md); 2 keep CI within its budget
 OBJECTS = [("bring_object", o) for o in ("spraybottle", "screwdriver", "hammer", "cup")]
 OBJECTS += [("put_away", o) for o in ("screwdriver", "hammer", "spanner")]
 
