@@ -233,7 +233,8 @@ OPENABLE = lab().openable
 def _person_hand_at_gripper(atom: Atom, p) -> float | None:
     """Free(person, hand) and Holding(person, x) where the crop of the robot's hand shows the person's hand at the
     gripper (P(close) >= 0.5); None elsewhere (the hands detector's person's hand says). Free(person, hand) =
-    1 - P(given) (see :func:`given_at_gripper`), Holding(person, x) = P(given) p(x) for an item the detector
+    p(robothand) P(close) - P(given) (see :func:`given_at_gripper`): their hand at the gripper, holding nothing;
+    Holding(person, x) = P(given) p(x) for an item the detector
     finds at either hand (a robot that let go draws its hand back, so the item is at the person's hand beside
     the crop)."""
     if atom.predicate not in ("free", "holding") or atom.args[0] != "person":
