@@ -150,10 +150,7 @@ class VisionChecks:
         self._remember(first.perception)
         values = dict(first.V)
         wanted = [a for k, a in enumerate(atoms) if expected is None or expected[k]]
-        self._map_values(wanted, first.perception, values)
-        self._held_values(atoms, first.perception, values)
-        self._person_values(wanted, first.perception, values)
-        self._container_values(atoms, values)
+        self._read_beyond_the_stream(atoms, wanted, atoms, first.perception, values)
         values.update(self._place_values(atoms, first.perception))
         groups: dict[str, list[Atom]] = {}
         for k, atom in enumerate(atoms):
@@ -170,10 +167,7 @@ class VisionChecks:
                     channel = self.stream.open_channel(group)
                     self._remember(channel.perception)
                     values.update(channel.V)
-                    self._map_values(group, channel.perception, values)
-                    self._held_values(group, channel.perception, values)
-                    self._person_values(group, channel.perception, values)
-                    self._container_values(atoms, values)
+                    self._read_beyond_the_stream(group, group, atoms, channel.perception, values)
                     if any(a.predicate == "found" and values.get(a, 0.0) >= 0.5 for a in group):
                         back_to = body.head()  # the action that follows works on the item where it was found
         finally:
@@ -181,6 +175,15 @@ class VisionChecks:
                 self._move_head(*back_to)
         self.last = Channel(tuple(atoms), first.F, values, first.perception, first.timings_ms)
         return self.last
+
+    def _read_beyond_the_stream(self, atoms: Sequence[Atom], wanted: Sequence[Atom], check: Sequence[Atom], perception,
+                                values: dict[Atom, float]) -> None:
+        """What the map, the arm and the floor add to one view's reading of ``atoms`` (``wanted``: those expected to
+        hold; ``check``: all the check's atoms, whose Inside readings bound its Empty ones)."""
+        self._map_values(wanted, perception, values)
+        self._held_values(atoms, perception, values)
+        self._person_values(wanted, perception, values)
+        self._container_values(check, values)
 
     def _map_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
         """Inside(item, container) and On(item, surface) where the map has the container's inside or the surface's
