@@ -12,7 +12,7 @@ import pytest
 from tests.test_vision_units import cup_on_table_perception, relation_model
 from vexm_bt.atoms import Atom
 from vexm_bt.errors import ModelFileError
-from vexm_bt.vision import grasp
+from vexm_bt.vision import grasp, relations
 from vexm_bt.vision.perception import PerceivedObject
 
 
@@ -167,3 +167,19 @@ def test_the_persons_hand_at_the_gripper_reads_the_crop():
     p.objects["robothand"].grasp = crop | {grasp.CLOSE: 0.2}  # the person's hand is not at the gripper: the crop says nothing
     out = model.probabilities([free], p)
     assert out[free] == 0.0  # no person's hand detected, and the hands model has nothing to say
+
+
+def test_the_persons_hand_holds_by_the_more_certain_of_the_crop_and_the_hands_detector():
+    p = cup_on_table_perception()
+    cup = p.objects["cup"]
+    crop = {c: 0.0 for c in grasp.CLASSES} | {"empty": 1.0, grasp.CLOSE: 0.85, grasp.HOLDS: 0.29}
+    p.objects["robothand"] = PerceivedObject("robothand", 1.0, (140.0, 90.0, 180.0, 140.0), cup.segment, cup.geometry,
+                                             holding=0.0, grasp=crop)
+    assert relations.given_at_gripper(p) == pytest.approx(0.85 * 0.29)  # no person's hand detected: the crop says
+    hand = PerceivedObject("hand", 0.62, (170.0, 80.0, 200.0, 115.0), cup.segment, cup.geometry, holding=1.0)
+    p.objects["hand"] = hand
+    assert relations.given_at_gripper(p) == pytest.approx(0.85 * 0.62)  # the detector sees it holding, at the gripper
+    hand.box = (10.0, 10.0, 30.0, 30.0)
+    assert relations.given_at_gripper(p) == pytest.approx(0.85 * 0.29)  # a holding hand elsewhere says nothing here
+    hand.box, hand.holding = (170.0, 80.0, 200.0, 115.0), 0.1
+    assert relations.given_at_gripper(p) == pytest.approx(0.85 * 0.29)  # the detector's empty hand does not lower it

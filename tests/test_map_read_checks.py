@@ -157,6 +157,20 @@ def test_the_item_the_fingers_closed_on_is_the_one_held_and_then_the_one_handed_
         arm.closed_at = grip + 5.0  # closing somewhere nothing was seen: no item is known to be held
         checks._note_grasp()
         assert checks.in_hand[1] is None and checks.let_go is None
+        # two items seen where the fingers close: the one the grasp aimed at, however sure the other's name
+        arm.closed_at = None
+        checks._note_grasp()
+        checks.seen["screwdriver"] = grip + 0.03
+        checks.acting_on = ("robot", "robothand", "spanner", "table")  # what new_state(step.args) keeps
+        arm.closed_at = grip.copy()
+        checks._note_grasp()
+        assert checks.in_hand[1] == "spanner"
+        arm.closed_at = None
+        checks._note_grasp()
+        checks.acting_on = ("robot", "robothand", "hammer", "table")  # aimed at an item not seen there
+        arm.closed_at = grip.copy()
+        checks._note_grasp()
+        assert checks.in_hand[1] == "screwdriver"
     finally:
         arm.closed_at = None
 
@@ -195,3 +209,63 @@ def test_the_person_close_by_their_feet_on_the_floor_and_a_filled_container_is_n
     values = {empty: 0.7}
     checks._container_values([empty], values)
     assert values[empty] == 0.7  # no item read in it: the network's Empty stays
+
+
+def test_the_person_filling_the_image_is_close_by_the_depth_at_their_centre_or_its_hole(lab):
+    """At an approach's standoff with the head level the person fills the image: no feet in view, and the
+    segmentation may settle on the wall behind a shirt of its colour. The depth at the box's centre reads the body."""
+    checks = VisionChecks(lab, stream=None)
+    seg = cup_on_table_perception().objects["cup"].segment
+    level = CameraPose(290.0, 290.0, 160.0, 120.0, np.array([-0.09, 0.0, 1.24]), np.array([1.0, 0.0, 0.0]),
+                       np.array([0.0, 0.0, 1.0]))
+    wall = ObjectGeometry((37.0, 0.0, 251.0, 240.0), np.array([[2.35, -0.6, 2.0]]), 2.38, 2.44)  # what the segmentation found
+
+    def person(box, centre_depth) -> Perception:
+        obj = PerceivedObject("person", 0.9, box, seg, wall, centre_depth=centre_depth)
+        return Perception({"person": obj}, level, (320, 240))
+
+    full = (37.0, 0.0, 251.0, 240.0)
+    assert checks._person_close(person(full, (0.82, 0.01))) == pytest.approx(0.9)  # the body 0.82 m ahead
+    assert checks._person_close(person(full, (1.6, 0.01))) == 0.0  # 1.5 m away: not close
+    assert checks._person_close(person(full, (0.0, 0.9))) == pytest.approx(0.9)  # nearer than the sensor reads
+    # a hole in a box that does not fill the image's height may be a person beyond the sensor's far limit
+    assert checks._person_close(person((150.0, 60.0, 180.0, 150.0), (0.0, 0.9))) == 0.0
+
+
+def test_centre_depth_reads_the_middle_of_the_box():
+    from vexm_bt.vision.perception import centre_depth
+
+    depth = np.full((240, 320), 2.4, dtype=np.float32)  # the wall
+    depth[20:240, 90:230] = 0.82  # the body in the middle of its box
+    d, holes = centre_depth((37.0, 0.0, 251.0, 240.0), depth)
+    assert d == pytest.approx(0.82) and holes == 0.0
+    depth[:, :] = 0.0
+    assert centre_depth((37.0, 0.0, 251.0, 240.0), depth) == (0.0, 1.0)
+    assert centre_depth((400.0, 0.0, 420.0, 10.0), depth) == (0.0, 0.0)  # outside the image: nothing to say
+
+
+def test_the_persons_hand_close_to_the_grasp_point_by_depth_or_by_its_hole(lab):
+    """The item the robot holds hides the person's fingers from the crop: the hand's box and the arm's kinematics say."""
+    checks = VisionChecks(lab, stream=None)
+    seg = cup_on_table_perception().objects["cup"].segment
+    pose = CameraPose(290.0, 290.0, 160.0, 120.0, np.array([-0.09, 0.0, 1.24]), np.array([1.0, 0.0, 0.0]),
+                      np.array([0.0, 0.0, 1.0]))
+    box = (130.0, 100.0, 170.0, 134.0)
+    centre = pose.back_project(np.array([150.0]), np.array([117.0]), np.array([0.5]))[0]  # the box's centre 0.5 m ahead
+
+    def seen(centre_depth, tcp) -> Perception:
+        hand = PerceivedObject("hand", 0.9, box, seg, ObjectGeometry(box, np.zeros((0, 3)), 0.0, 0.0),
+                               holding=0.0, centre_depth=centre_depth)
+        return Perception({"hand": hand}, pose, (320, 240), own_hand=None if tcp is None else np.asarray(tcp))
+
+    near_tcp = centre + np.array([0.0, -0.1, 0.0])
+    assert checks._hands_close(seen((0.0, 1.0), near_tcp)) == pytest.approx(0.9)  # a hole: nearer than the sensor reads
+    assert checks._hands_close(seen((0.0, 1.0), centre + np.array([0.0, -0.4, 0.0]))) == 0.0  # the gripper 0.4 m aside
+    assert checks._hands_close(seen((2.0, 0.0), near_tcp)) == 0.0  # the hand read 2 m away: behind, not at the gripper
+    far = pose.back_project(np.array([150.0]), np.array([117.0]), np.array([2.0]))[0]
+    assert checks._hands_close(seen((2.0, 0.0), far + np.array([0.0, 0.0, 0.1]))) == pytest.approx(0.9)
+    assert checks._hands_close(seen((0.0, 1.0), None)) == 0.0  # no kinematics told: nothing to say
+    close = Atom("closeto", ("robothand", "hand"))
+    values = {close: 0.04}
+    checks._person_values([close], seen((0.0, 1.0), near_tcp), values)
+    assert values[close] == pytest.approx(0.9)

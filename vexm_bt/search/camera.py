@@ -13,7 +13,8 @@ import math
 
 import numpy as np
 
-from vexm_bt.sim.robot import CAMERA_OFFSET, PAN_MOUNT, TILT_HEIGHT
+from vexm_bt.robot.head import camera_pose
+from vexm_bt.robot.xtion import XTION
 
 NEAR = 0.1  # m: corners nearer the image plane than this cannot be projected
 
@@ -25,12 +26,12 @@ _CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in 
 class CameraModel:
     """The Xtion on the PTU: resolution of the reference image, field of view and depth range."""
 
-    width: int = 320
-    height: int = 240
-    hfov: float = 58.0  # degrees
-    vfov: float = 45.0
-    min_depth: float = 0.8  # m: the sensor reads nothing nearer or further
-    max_depth: float = 3.5
+    width: int = XTION.width
+    height: int = XTION.height
+    hfov: float = XTION.hfov  # degrees
+    vfov: float = XTION.vfov
+    min_depth: float = XTION.min_depth  # m: the sensor reads nothing nearer or further
+    max_depth: float = XTION.max_depth
     samples: int = 7  # rays per side of each thing's image box
 
     @property
@@ -86,19 +87,10 @@ class BoxSet:
 def camera_frame(
     x: float, y: float, yaw: float, pan: float, tilt: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Eye, forward, right and down vectors of the camera for a base pose and head angles (positive tilt looks up)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    ax, ay = x + c * PAN_MOUNT[0] - s * PAN_MOUNT[1], y + s * PAN_MOUNT[0] + c * PAN_MOUNT[1]
-    h = yaw + pan
-    ch, sh, ct, st = math.cos(h), math.sin(h), math.cos(tilt), math.sin(tilt)
-    # the optical centre sits CAMERA_OFFSET (+2 cm to the lens) out from the tilt axis, in the tilted frame
-    fwd_off, up_off = CAMERA_OFFSET[0] + 0.02, CAMERA_OFFSET[2]
-    along = fwd_off * ct - up_off * st
-    eye = np.array([ax + along * ch, ay + along * sh, PAN_MOUNT[2] + TILT_HEIGHT + fwd_off * st + up_off * ct])
-    forward = np.array([ct * ch, ct * sh, st])
-    right = np.array([sh, -ch, 0.0])
-    down = np.array([st * ch, st * sh, -ct])
-    return eye, forward, right, down
+    """Eye, forward, right and down vectors of the camera for a base pose and head angles (positive tilt looks up):
+    the robot's head kinematics (:func:`vexm_bt.robot.head.camera_pose`), which the simulator's body shares."""
+    eye, forward, up = camera_pose((x, y, yaw), pan, tilt)
+    return eye, forward, np.cross(forward, up), -up
 
 
 FLOOR_GRID = (8, 6)  # rays across the whole image that look for the floor

@@ -23,10 +23,10 @@ from collections.abc import Callable
 import numpy as np
 
 from vexm_bt.drivers.base import PanTiltLimits
+from vexm_bt.robot.body import head_angles, to_base
 from vexm_bt.search.scene import ITEM_CLASSES, SOURCES, Scene, item_box, place_boxes, pose_free, rects_overlap, robot_rect
 from vexm_bt.sim.geometry import Rect, wrap
 from vexm_bt.sim.layout import person_yaw
-from vexm_bt.sim.robot import CAMERA_OFFSET, PAN_MOUNT, TILT_HEIGHT
 
 START_KINDS = ("fell", "base_short", "base_turned", "person_moved")
 DEFAULT_TILT = math.radians(-20)  # the head's resting tilt (vexm_bt.sim.robot.RobotBody)
@@ -53,16 +53,8 @@ def clamp_head(pan: float, tilt: float) -> tuple[float, float]:
 
 
 def aim(pose: tuple[float, float, float], point) -> tuple[float, float]:
-    """Pan and tilt that put a world point on the optical axis (as RobotBody.head_angles_to), clamped."""
-    x, y, yaw = pose
-    c, s = math.cos(yaw), math.sin(yaw)
-    dx, dy = point[0] - x, point[1] - y
-    bx, by = c * dx + s * dy - PAN_MOUNT[0], -s * dx + c * dy - PAN_MOUNT[1]
-    pan = math.atan2(by, bx)
-    d, dz = math.hypot(bx, by) - CAMERA_OFFSET[0], point[2] - (PAN_MOUNT[2] + TILT_HEIGHT)
-    reach = math.hypot(d, dz)
-    tilt = math.atan2(dz, d) - math.asin(min(1.0, CAMERA_OFFSET[2] / max(reach, 1e-6)))
-    return clamp_head(pan, tilt)
+    """Pan and tilt that put a world point on the optical axis (the robot's head kinematics), clamped."""
+    return clamp_head(*head_angles(to_base(pose, point)))
 
 
 def _jittered(pose: tuple[float, float, float], rng: np.random.Generator, xy: float, yaw: float) -> tuple[float, float, float]:

@@ -8,20 +8,21 @@ import math
 import numpy as np
 
 from vexm_bt.drivers.base import Intrinsics
+from vexm_bt.robot.xtion import XTION
 
 
 @dataclasses.dataclass(frozen=True)
 class CameraModel:
     """Resolution, field of view and depth behaviour of an Asus Xtion PRO Live."""
 
-    width: int = 320
-    height: int = 240
-    hfov: float = 58.0  # degrees
-    vfov: float = 45.0
+    width: int = XTION.width
+    height: int = XTION.height
+    hfov: float = XTION.hfov  # degrees
+    vfov: float = XTION.vfov
     near: float = 0.05  # clip planes of the renderer, not of the sensor
     far: float = 12.0
-    min_depth: float = 0.8  # the sensor reads nothing nearer or further
-    max_depth: float = 3.5
+    min_depth: float = XTION.min_depth  # the sensor reads nothing nearer or further
+    max_depth: float = XTION.max_depth
     dropout: float = 0.01  # share of pixels that randomly read nothing
     edge_dropout: float = 0.5  # chance a pixel on a depth edge reads nothing
 

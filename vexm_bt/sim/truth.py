@@ -25,14 +25,13 @@ import numpy as np
 
 from vexm_bt.atoms import Atom
 from vexm_bt.planning.vocabulary import lab
-from vexm_bt.robot.place import CLOSE, FACING, FACING_RANGE, FLOOR_REACH  # the robot's place checks read the same thresholds
+from vexm_bt.robot.place import CLOSE, FACING, FACING_RANGE, FLOOR_REACH, HANDS_CLOSE  # the place checks' thresholds
 from vexm_bt.sim import props
 from vexm_bt.sim.geometry import wrap
 from vexm_bt.sim.render import CameraModel, RenderResult, render
 from vexm_bt.sim.robot import PAN_MOUNT
 from vexm_bt.sim.spatial import behind, left_of, under, view_of
 
-HANDS_CLOSE = 0.25  # m, robot grasp point to the person's hand
 ITEM_CLOSE = 0.3  # m, between the centres of two items
 REST_GAP = 0.03  # m, between an item's bottom and the surface it rests on
 

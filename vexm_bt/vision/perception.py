@@ -35,6 +35,7 @@ class PerceivedObject:
     holding: float | None = None  # hands only: probability that the hand holds something
     grasp: dict[str, float] | None = None  # the robot's hand, with a grasp classifier: P(empty), P(item) from its crop
     open: bool = False  # the robot's own hand with its fingers open (the arm says so): it holds nothing
+    centre_depth: tuple[float, float] = (0.0, 0.0)  # the box's central half: median depth read, share without one
 
 
 @dataclasses.dataclass
@@ -44,6 +45,7 @@ class Perception:
     objects: dict[str, PerceivedObject]
     pose: CameraPose
     image_size: tuple[int, int]
+    own_hand: np.ndarray | None = None  # where the arm's kinematics puts the robot's grasp point (base frame), if told
     pair_cache: dict = dataclasses.field(default_factory=dict)  # (a, b) -> pair features: four relations read each pair
 
     def prob(self, name: str) -> float:
@@ -113,8 +115,27 @@ def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], dept
         if own and own_hand_open:
             holding = 0.0
         prob = 1.0 if own else sb.prob
-        objects[name] = PerceivedObject(name, prob, sb.box, seg, geom, holding, contents, own and own_hand_open)
-    return Perception(objects, pose, (w, h))
+        objects[name] = PerceivedObject(name, prob, sb.box, seg, geom, holding, contents, own and own_hand_open,
+                                        centre_depth(sb.box, depths[f]))
+    return Perception(objects, pose, (w, h), None if own_hand is None else np.asarray(own_hand, dtype=float))
+
+
+def centre_depth(box: Sequence[float], depth: np.ndarray) -> tuple[float, float]:
+    """The median depth read in the box's central half (half its width and height: where a large object is,
+    rather than what is around it; 0 where nothing reads) and the share there that reads no depth. The
+    segmentation finds an object by its colour and the depth near the box's, and where the two are unlike
+    (a grey shirt before a grey wall) it can settle on the background; the centre reads the object itself.
+    An object nearer than the sensor's least range, or beyond its greatest, leaves a hole there."""
+    x0, y0, x1, y1 = box
+    qx, qy = 0.25 * (x1 - x0), 0.25 * (y1 - y0)
+    h, w = depth.shape
+    c0, c1 = max(int(x0 + qx), 0), min(int(np.ceil(x1 - qx)), w)
+    r0, r1 = max(int(y0 + qy), 0), min(int(np.ceil(y1 - qy)), h)
+    patch = depth[r0:r1, c0:c1]
+    if not patch.size:
+        return 0.0, 0.0
+    read = patch[patch > 0]
+    return (float(np.median(read)) if read.size else 0.0), 1.0 - read.size / patch.size
 
 
 def kinematic_hand_box(pixel: tuple[float, float, float], depth: np.ndarray, pose: CameraPose) -> tuple | None:

@@ -253,13 +253,20 @@ def _person_hand_at_gripper(atom: Atom, p) -> float | None:
 def given_at_gripper(p) -> float | None:
     """P(the person's hand at the robot's gripper holds the item there), or None where the robot hand's crop
     does not show the person's hand at the gripper (P(close) < 0.5). One item is at the gripper and it is in one
-    hand: the person holds it where the crop says their hand holds something and the robot's does not,
-    P(close) P(holds) P(empty) (P(empty) = 1 where the arm says its fingers are open)."""
+    hand: the person holds it where their hand holds something and the robot's does not,
+    P(close) P(holds) P(empty) (P(empty) = 1 where the arm says its fingers are open). Whether the person's hand
+    holds something is the more certain of the two that see it: the crop, and the hands detector's holding
+    class on a person's hand it finds at the gripper (the crop read 0.29 on a hand the detector saw holding the
+    cup at 1.0)."""
     own = p.objects.get("robothand")
     crop = own.grasp if own is not None else None
     if crop is None or HOLDS not in crop or crop[CLOSE] < 0.5:
         return None
-    return own.prob * crop[CLOSE] * crop[HOLDS] * (1.0 if own.open else crop["empty"])
+    holds = crop[HOLDS]
+    person_hand = p.objects.get("hand")
+    if person_hand is not None and person_hand.holding is not None and at_hand(person_hand.box, own.box):
+        holds = max(holds, person_hand.prob * person_hand.holding)
+    return own.prob * crop[CLOSE] * holds * (1.0 if own.open else crop["empty"])
 
 
 def candidate_atoms(names, perceived) -> list[Atom]:

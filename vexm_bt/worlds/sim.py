@@ -130,7 +130,7 @@ class SimWorld(World):
     def start(self, step: Step) -> GoalHandle:
         fault = self.injector.draw(step.action, step.args)
         if self.vision is not None:
-            self.vision.new_state()
+            self.vision.new_state(step.args)
         return start_action(self.lab, step.name, step.action, step.args, fault)
 
     def search(self, target: str, budget: int) -> SearchHandle:

@@ -25,6 +25,7 @@ import numpy as np
 from vexm_bt.atoms import Atom
 from vexm_bt.robot import place
 from vexm_bt.robot.map_reads import distance_to, rests_on, share_in_box
+from vexm_bt.robot.xtion import XTION
 from vexm_bt.vision.geometry import CameraPose
 from vexm_bt.vision.grasp import at_hand
 from vexm_bt.vision.perception import mental_map
@@ -37,6 +38,10 @@ SEEN = 0.5  # an object's detection probability from which its relations count a
 MAX_MAPS = 400  # per run: a long run with many failures still writes a bounded folder
 AIM_TOLERANCE = 0.05  # rad: a head this close to the focus already looks at it
 GRASP_REACH = 0.15  # m: an item last seen this close to where the fingers closed is the one they took
+DEPTH_RANGE = (XTION.min_depth, XTION.max_depth)  # m: what the depth sensor reads; nearer or further reads nothing
+PERSON_TALLEST = 2.0  # m: a person filling the image's height is within PERSON_TALLEST * fy / height of the camera
+PERSON_HAND = 0.07  # m: the width of a hand, so that a hand's box this wide at the sensor's far limit is none
+NO_DEPTH = 0.5  # the share of a box's centre without depth from which the object is nearer than the sensor reads
 
 
 class VisionChecks:
@@ -52,6 +57,7 @@ class VisionChecks:
         self.seen_p: dict[str, float] = {}  # item -> its detection probability there
         self.in_hand: tuple[np.ndarray, str | None] | None = None  # where the hand closed, the item seen there
         self.let_go: str | None = None  # the item the hand held when the fingers last opened
+        self.acting_on: tuple[str, ...] = ()  # the arguments of the step acting now
         # the robot's map of the lab: the fixed landmarks' footprints (the person moves: pixels find them)
         self.footprints = {n: prop.rect for n, prop in lab.scene.layout.props.items() if n not in ("person", "floor")}
         # the map's container insides (world boxes), and its fixed furniture as the search environment's boxes
@@ -74,8 +80,11 @@ class VisionChecks:
         cv2.imwrite(str(self.map_dir / name), image[:, :, ::-1])
         self.maps_written += 1
 
-    def new_state(self) -> None:
+    def new_state(self, acting_on: Sequence[str] = ()) -> None:
+        """The world changed: the buffer starts afresh. ``acting_on``: the arguments of the step that acts now (a
+        grasp's item is the one its fingers close on where the stream saw it there, see :meth:`_note_grasp`)."""
         self.stream.reset()
+        self.acting_on = tuple(acting_on)
 
     def _pose(self) -> CameraPose:
         k = self.lab.rig.camera.model.intrinsics
@@ -220,17 +229,18 @@ class VisionChecks:
             self.in_hand = None
         elif self.in_hand is None or self.in_hand[0] is not closed_at:
             self.let_go = None
-            near = [(self.seen_p[name], name) for name, point in self.seen.items()
+            near = [(name in self.acting_on, self.seen_p[name], name) for name, point in self.seen.items()
                     if float(np.linalg.norm(point - closed_at)) <= GRASP_REACH]
-            self.in_hand = (closed_at, max(near)[1] if near else None)
+            self.in_hand = (closed_at, max(near)[2] if near else None)
 
     def _held_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
         """Holding(robot, x) for the item the hand closed on: whether the hand holds something is its crop's to say
         (grasp.py), which item it is the stream remembers: the item it last saw within GRASP_REACH of the point
-        where the arm says its fingers closed (the most probable of them where two names were seen there: the
-        detector may call one screwdriver a spanner too), kept while they stay closed. The crop alone misnames a
-        held screwdriver as a hammer (their handles alike, the rest hidden by the fingers); a slip still reads
-        as an empty hand. Likewise Holding(person, x) for the item the fingers let go of, where the crop shows the
+        where the arm says its fingers closed (where several were seen there, the one the grasp aimed at, else
+        the most probable: the detector may call one screwdriver a spanner too, and a hammer grasped by its
+        handle has its centre as far from the fingers as the screwdriver beside it), kept while they stay
+        closed. The crop alone misnames a held screwdriver as a hammer (their handles alike, the rest hidden by
+        the fingers); a slip still reads as an empty hand. Likewise Holding(person, x) for the item the fingers let go of, where the crop shows the
         person's hand at the gripper holding something (relations.given_at_gripper): the detector often misses a
         small item in the person's fingers. Only ever raised."""
         item = self.in_hand[1] if self.in_hand is not None else None
@@ -246,22 +256,63 @@ class VisionChecks:
 
     @staticmethod
     def _person_close(perception) -> float:
-        """p(person) where the person's feet stand within place.CLOSE of the robot's centre, by where the bottom of
-        their box meets the floor; a box cut off by the image's bottom edge has the feet nearer still (0: too far or
-        not told). At an approach's standoff the person is inside the depth sensor's least range, so their box's
-        points are the wall behind, and the relation network read CloseTo(robot, person) 0.27-0.5 there."""
+        """p(person) where the person stands within place.CLOSE of the robot's centre (0: too far, or not told),
+        by any of three readings. The feet: where the bottom of their box meets the floor (a box cut off by the
+        image's bottom edge has them nearer still). The body: the depth read at the centre of their box (the
+        segmentation can settle on the wall behind a shirt of the wall's colour). Or a hole there, with the
+        person filling the image's height: a person under PERSON_TALLEST seen so is nearer than the sensor's far
+        limit, so the hole means nearer than its least range. The relation network read CloseTo(robot, person)
+        0.27-0.5 at an approach's standoff, where the person fills the image with the head level."""
         person = perception.objects.get("person") if perception is not None else None
         if person is None:
             return 0.0
-        x0, _, x1, y1 = person.box
-        feet = perception.pose.on_floor(0.5 * (x0 + x1), y1 - 1.0)
-        return person.prob if feet is not None and float(np.hypot(feet[0], feet[1])) <= place.CLOSE else 0.0
+        pose = perception.pose
+        x0, y0, x1, y1 = person.box
+        u, v = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+        feet = pose.on_floor(u, y1 - 1.0)
+        depth, holes = person.centre_depth
+        body = pose.back_project(np.array([u]), np.array([v]), np.array([depth]))[0] if depth > 0 else None
+        height = perception.image_size[1]
+        fills_height = y0 <= 1.0 and y1 >= height - 1.0 and PERSON_TALLEST * pose.fy / height < DEPTH_RANGE[1]
+        unread = pose.eye + DEPTH_RANGE[0] * pose.forward  # the furthest a hole in the depth can be
+        near = [p for p in (feet, body, unread if fills_height and holes >= NO_DEPTH else None) if p is not None]
+        return person.prob if any(float(np.hypot(p[0], p[1])) <= place.CLOSE for p in near) else 0.0
+
+    @staticmethod
+    def _hands_close(perception) -> float:
+        """p(person's hand) where it lies within place.HANDS_CLOSE of the robot's grasp point (the arm's
+        kinematics; 0: not told, or further). The hand is where the centre of its box is, at the depth read there;
+        where that reads no depth and the box is wider than a hand at the sensor's far limit, the hand is nearer
+        than the sensor's least range, and the nearest point to the grasp point on that stretch of its ray
+        counts. The robot hand's crop says whether the person's hand is at the gripper, and it read 0.01-0.04
+        where the item the robot held hid the person's fingers behind it."""
+        hand = perception.objects.get("hand") if perception is not None else None
+        tcp = perception.own_hand if perception is not None else None
+        if hand is None or tcp is None:
+            return 0.0
+        pose = perception.pose
+        x0, y0, x1, y1 = hand.box
+        u, v = np.array([0.5 * (x0 + x1)]), np.array([0.5 * (y0 + y1)])
+        depth, holes = hand.centre_depth
+        if depth > 0:
+            point = pose.back_project(u, v, np.array([depth]))[0]
+        elif holes >= NO_DEPTH and min(x1 - x0, y1 - y0) >= PERSON_HAND * pose.fx / DEPTH_RANGE[1]:
+            far = pose.back_project(u, v, np.array([DEPTH_RANGE[0]]))[0]  # the ray, from the eye to the least range
+            ray = far - pose.eye
+            t = float(np.clip((np.asarray(tcp) - pose.eye) @ ray / (ray @ ray), 0.0, 1.0))
+            point = pose.eye + t * ray
+        else:
+            return 0.0
+        return hand.prob if float(np.linalg.norm(point - np.asarray(tcp))) <= place.HANDS_CLOSE else 0.0
 
     def _person_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
-        """CloseTo(robot, person) raised by :meth:`_person_close` (only for the atoms given: those expected)."""
+        """CloseTo(robot, person) raised by :meth:`_person_close` and CloseTo(robothand, hand) by
+        :meth:`_hands_close` (only for the atoms given: those expected)."""
+        raise_by = {Atom("closeto", ("robot", "person")): self._person_close,
+                    Atom("closeto", ("robothand", "hand")): self._hands_close}
         for atom in atoms:
-            if atom == Atom("closeto", ("robot", "person")):
-                values[atom] = max(values.get(atom, 0.0), self._person_close(perception))
+            if atom in raise_by:
+                values[atom] = max(values.get(atom, 0.0), raise_by[atom](perception))
 
     @staticmethod
     def _container_values(atoms: Sequence[Atom], values: dict[Atom, float]) -> None:
