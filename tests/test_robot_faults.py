@@ -183,15 +183,15 @@ def test_served_faults_are_logged_and_scored_as_the_sim_worlds(tmp_path):
     feed_sent: list[bool] = []
     assert poll_until_done(handle, between=backend_publishes) is GoalStatus.SUCCEEDED
     rt.collect_faults(plan_id=7)
-    assert rt.note_detection() == [0]  # the post-check that fails next detects it
-    rt.note_plan_success(7)
+    assert rt.tally.note_detection() == [0]  # the post-check that fails next detects it
+    rt.tally.note_plan_success(7)
     log.close()
     events = [json.loads(line) for line in (tmp_path / "run" / "events.jsonl").read_text().splitlines()]
     fault = next(e for e in events if e["event"] == "fault")
     assert {k: fault[k] for k in ("kind", "step", "changed", "effective", "plan")} == {
         "kind": "base_turned", "step": turn.name, "changed": ["-(infront robot table)"], "effective": True, "plan": 7}
     assert any(e["event"] == "recovered" and e["fault"] == 0 for e in events)
-    assert rt.faults[0]["detected"] and rt.faults[0]["recovered"]
+    assert rt.tally.faults[0]["detected"] and rt.tally.faults[0]["recovered"]
 
 
 def test_a_repair_takes_the_bases_pose_from_the_truth():

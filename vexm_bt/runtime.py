@@ -1,4 +1,5 @@
-"""What the tree's behaviours share at run time: world, belief, planner, log, budgets, counters."""
+"""What the tree's behaviours share at run time: world, belief, planner, log, budgets, counters, the fault tally
+(:mod:`vexm_bt.fault_tally`) and what the terminal view shows."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from vexm_bt.atoms import Atom, Literal
+from vexm_bt.fault_tally import FaultTally
 from vexm_bt.planning.session import PlanningSession
 from vexm_bt.runlog import RunLog
 from vexm_bt.worlds.base import World
@@ -22,6 +24,16 @@ class Budgets:
     threshold: float = 0.5  # an atom holds when its probability is at least this
 
 
+@dataclasses.dataclass
+class ViewState:
+    """What the terminal view shows of the run now: the step acting, the last check and its monitor row, a search."""
+
+    step: str | None = None
+    check: dict[str, Any] | None = None
+    T_row: Any = None  # the monitor's transition row of the last check (numpy)
+    search: dict[str, Any] | None = None  # while one runs
+
+
 class Runtime:
     """Passed to every behaviour's ``setup(runtime=...)``; a tree never needs it to be built."""
 
@@ -29,10 +41,10 @@ class Runtime:
         self.session, self.world, self.log = session, world, log
         self.budgets = budgets or Budgets()
         self.belief: set[Atom] = set(session.initial_state)
-        self.stats: Counter[str] = Counter()
-        self.faults: list[dict[str, Any]] = []  # every effective injected fault, with its fate
+        self.stats: Counter[str] = Counter()  # what the run did: checks, actions, searches, replans
+        self.tally = FaultTally(log)
         self.perceived: dict[str, dict[Atom, float]] = {}  # last search result per target
-        self.current: dict[str, Any] = {}  # what the terminal view shows: step, last check
+        self.view = ViewState()
 
     # ------------------------------------------------------------ belief
 
@@ -45,31 +57,6 @@ class Runtime:
             else:
                 belief.discard(e.atom)
 
-    # ------------------------------------------------------------ faults
-
     def collect_faults(self, plan_id: int) -> None:
         """Log what the world injected during the last action."""
-        for record in self.world.drain_faults():
-            # every fault logged gets its own id, with effect or without
-            fault_id = len(self.faults) + self.stats["faults_without_effect"]
-            entry = {"id": fault_id, **record.to_json(), "plan": plan_id, "detected": False, "recovered": False}
-            self.log.event("fault", **entry)
-            if record.effective:
-                self.faults.append(entry)
-            else:
-                self.stats["faults_without_effect"] += 1
-
-    def note_detection(self) -> list[int]:
-        """A check failed: every fault not yet detected counts as detected by it."""
-        hit = [f["id"] for f in self.faults if not f["detected"]]
-        for f in self.faults:
-            f["detected"] = True
-        if not hit:
-            self.stats["false_alarms"] += 1
-        return hit
-
-    def note_plan_success(self, plan_id: int) -> None:
-        for f in self.faults:
-            if f["plan"] == plan_id and f["detected"] and not f["recovered"]:
-                f["recovered"] = True
-                self.log.event("recovered", fault=f["id"], step=f["step"])
+        self.tally.collect(self.world.drain_faults(), plan_id)

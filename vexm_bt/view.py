@@ -82,15 +82,15 @@ def snapshot_tree(node: py_trees.behaviour.Behaviour, depth: int = 0, max_depth:
 
 
 def take_snapshot(title: str, tick: int, root, runtime) -> Snapshot:
-    current = runtime.current
+    view = runtime.view
     return Snapshot(
         title,
         tick,
         snapshot_tree(root),
-        current.get("step"),
-        current.get("check"),
-        current.get("T_row"),
-        current.get("search"),
+        view.step,
+        view.check,
+        view.T_row,
+        view.search,
         list(runtime.log.recent),
         dict(runtime.log.tally),
     )

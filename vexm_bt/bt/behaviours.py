@@ -98,8 +98,7 @@ class Check(RuntimeBehaviour):
             "holds": ok,
             "sense_s": round(sense_s, 5),  # time the world took to answer: the report's time per check
         }
-        rt.current["check"] = event
-        rt.current["T_row"] = row
+        rt.view.check, rt.view.T_row = event, row
         if ok:
             rt.apply_literals(self.literals)  # what was seen to hold (or not) enters the belief
             if self.phase != "pre":
@@ -108,7 +107,7 @@ class Check(RuntimeBehaviour):
             rt.log.event("check", **event)
             return Status.SUCCESS
         rt.stats["failures_detected"] += 1
-        event["faults"] = rt.note_detection()
+        event["faults"] = rt.tally.note_detection()
         rt.log.event("check", **event)
         if failing:
             lit, p = failing[0]
@@ -135,7 +134,7 @@ class Execute(RuntimeBehaviour):
 
     def initialise(self) -> None:
         self.handle = self.runtime.world.start(self.step)
-        self.runtime.current["step"] = self.step.name
+        self.runtime.view.step = self.step.name
         self.runtime.log.event("action_start", plan=self.owner.plan_id, step=self.step.name, kind=self.step.kind.value)
 
     def update(self) -> Status:
@@ -187,11 +186,11 @@ class Search(RuntimeBehaviour):
         status = handle.poll()
         self.feedback_message = handle.feedback
         step = {"target": self.target, "step": handle.steps, "action": handle.last_action, "p": round(handle.target_probability, 4)}
-        self.runtime.current["search"] = {"policy": handle.policy, "budget": handle.budget, **step}
+        self.runtime.view.search = {"policy": handle.policy, "budget": handle.budget, **step}
         self.runtime.log.event("search_step", **step)
         if status is GoalStatus.RUNNING:
             return Status.RUNNING
-        self.runtime.current.pop("search", None)  # the view shows a search only while it runs
+        self.runtime.view.search = None  # the view shows a search only while it runs
         found = status is GoalStatus.SUCCEEDED
         if found:
             self.runtime.perceived[self.target] = dict(handle.perceived)
@@ -201,7 +200,7 @@ class Search(RuntimeBehaviour):
     def terminate(self, new_status: Status) -> None:
         if new_status is Status.INVALID and self.handle is not None and not self.handle.status.done:
             self.handle.cancel()
-            self.runtime.current.pop("search", None)
+            self.runtime.view.search = None
         if new_status is Status.INVALID:
             self.handle = None
 

@@ -141,7 +141,7 @@ class PlanNode(py_trees.composites.Sequence):
             return
         super().stop(new_status)
         if new_status is Status.SUCCESS and self.runtime is not None:
-            self.runtime.note_plan_success(self.plan_id)
+            self.runtime.tally.note_plan_success(self.plan_id)
 
 
 def _setup_tree(root: py_trees.behaviour.Behaviour, runtime) -> None:

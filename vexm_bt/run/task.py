@@ -157,7 +157,7 @@ def log_plans(log, root) -> None:
 
 
 def summarise(result, runtime, loaded, config, folder) -> dict:
-    stats, faults = runtime.stats, runtime.faults
+    stats, faults = runtime.stats, runtime.tally.faults
     return {
         "success": result.success,
         "status": result.status,
@@ -171,8 +171,8 @@ def summarise(result, runtime, loaded, config, folder) -> dict:
         "faults_injected": len(faults),
         "faults_detected": sum(f["detected"] for f in faults),
         "faults_recovered": sum(f["recovered"] for f in faults),
-        "faults_without_effect": stats["faults_without_effect"],
-        "false_alarms": stats["false_alarms"],
+        "faults_without_effect": runtime.tally.without_effect,
+        "false_alarms": runtime.tally.false_alarms,
         "faults": faults,
         "tree": str(loaded.source),
         "params": loaded.params,
