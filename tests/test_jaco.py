@@ -102,6 +102,7 @@ def test_hand_close_and_open(emu, arm):
     assert wait(arm.set_hand(True)) is GoalStatus.SUCCEEDED
     assert emu.goals[-1] == ("fingers", {"fingers": {"finger1": 6000.0, "finger2": 6000.0, "finger3": 6000.0}})
     assert emu.wait_for(lambda: arm.state().hand_closed)
+    assert emu.wait_for(lambda: arm.state().closure == pytest.approx(1.0))  # the fingers' encoder units over the closed command's
     assert wait(arm.set_hand(False)) is GoalStatus.SUCCEEDED
     assert emu.wait_for(lambda: not arm.state().hand_closed)
 

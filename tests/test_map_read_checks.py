@@ -12,6 +12,7 @@ pytest.importorskip("pybullet")
 
 from tests.test_vision_units import cup_on_table_perception  # noqa: E402
 from vexm_bt.atoms import Atom  # noqa: E402
+from vexm_bt.robot.body import FINGER_CLOSED  # noqa: E402
 from vexm_bt.vision.geometry import CameraPose, ObjectGeometry  # noqa: E402
 from vexm_bt.vision.grasp import CLASSES, CLOSE  # noqa: E402
 from vexm_bt.vision.perception import PerceivedObject, Perception  # noqa: E402
@@ -83,7 +84,7 @@ def test_only_the_atoms_given_are_raised_and_a_held_item_rests_on_nothing(lab):
     assert not VisionChecks._at_robot_hand("cup", away)
     assert not VisionChecks._at_robot_hand("cup", _perception_with(lab, "cup", (x, y, 0.0)))  # no hand in view
     let_go = _perception_with(lab, "cup", (x, y, 0.0), grasp=holding)
-    let_go.objects["robothand"].open = True  # the fingers opened: the cup below them rests where its points say
+    let_go.objects["robothand"].arm_empty = True  # the fingers opened: the cup below them rests where its points say
     assert not VisionChecks._at_robot_hand("cup", let_go)
     values = {on_floor: 0.1}
     checks._map_values([on_floor], let_go, values)
@@ -149,7 +150,7 @@ def test_the_item_the_fingers_closed_on_is_the_one_held_and_then_the_one_handed_
         assert checks.in_hand is None and checks.let_go == "screwdriver"
         given = crop | {"empty": 0.3, CLOSE: 0.9, HOLDS: 0.8}
         at_person = _perception_with(lab, "cup", (0.0, 0.0, 0.5), grasp=given)
-        at_person.objects["robothand"].open = True
+        at_person.objects["robothand"].arm_empty = True
         theirs = Atom("holding", ("person", "screwdriver"))
         values = {theirs: 0.0, Atom("holding", ("person", "cup")): 0.0}
         checks._held_values(list(values), at_person, values)
@@ -269,3 +270,27 @@ def test_the_persons_hand_close_to_the_grasp_point_by_depth_or_by_its_hole(lab):
     values = {close: 0.04}
     checks._person_values([close], seen((0.0, 1.0), near_tcp), values)
     assert values[close] == pytest.approx(0.9)
+
+
+def test_the_arm_that_holds_nothing_makes_its_hand_free_in_view_or_not(lab):
+    checks = VisionChecks(lab, stream=None)
+    free = Atom("free", ("robot", "robothand"))
+    arm, body = lab.rig.arm, lab.scene.robot
+    nothing_in_view = Perception({}, cup_on_table_perception().pose, (320, 240))
+    saved = body.fingers()
+    try:
+        body.set_fingers(0.0)  # open
+        values = {free: 0.0}
+        checks._held_values([free], nothing_in_view, values)
+        assert values[free] == 1.0
+        body.set_fingers(0.6 * FINGER_CLOSED)  # closed on an item's width
+        assert arm.state().hand_closed and not arm.state().holds_nothing
+        values = {free: 0.0}
+        checks._held_values([free], nothing_in_view, values)
+        assert values[free] == 0.0  # the arm cannot say which item, nor that it holds one: the stream's reading stays
+        body.set_fingers(FINGER_CLOSED)  # closed all the way: what it held slipped out
+        values = {free: 0.0}
+        checks._held_values([free], nothing_in_view, values)
+        assert values[free] == 1.0
+    finally:
+        body.set_fingers(saved)

@@ -129,3 +129,38 @@ def test_rig_from_the_scene_config_and_the_robot_file(scene):
     with devices["arm"] as arm:
         assert arm.is_connected
     assert not arm.is_connected
+
+
+def test_fingers_that_lose_their_item_close_on_nothing_and_the_arm_says_so(scene):
+    arm = SimArm(scene)
+    item = next(iter(scene.items))
+    scene.put_in_hand(item, "robot")
+    state = arm.state()
+    assert state.hand_closed and state.closure == pytest.approx(0.6) and not state.holds_nothing  # stopped on the item
+    body = scene.robot
+    scene.drop(item, body.x + 0.7, body.y)  # it slips out
+    state = arm.state()
+    assert state.closure == pytest.approx(1.0) and state.holds_nothing
+    finish(arm.set_hand(False))
+    assert arm.state().holds_nothing  # open fingers hold nothing either
+
+
+def test_holds_nothing_reads_the_fingers_where_the_arm_reports_them():
+    from vexm_bt.drivers.base import ArmState
+
+    assert ArmState((0.0,), hand_closed=False).holds_nothing
+    assert not ArmState((0.0,), hand_closed=True).holds_nothing  # closed, no closure told: it may hold something
+    assert not ArmState((0.0,), hand_closed=True, closure=0.6).holds_nothing
+    assert ArmState((0.0,), hand_closed=True, closure=0.99).holds_nothing
+
+
+def test_closing_fingers_stop_on_what_lies_between_them(scene):
+    arm = SimArm(scene)
+    item = next(iter(scene.items))
+    arm.between_fingers = lambda: item  # the lab's grasp rule says so (sim/lab.py Lab.graspable)
+    finish(arm.set_hand(True))
+    assert arm.state().closure == pytest.approx(0.6) and not arm.state().holds_nothing
+    finish(arm.set_hand(False))
+    arm.between_fingers = lambda: None
+    finish(arm.set_hand(True))
+    assert arm.state().closure == pytest.approx(1.0) and arm.state().holds_nothing  # closed on nothing

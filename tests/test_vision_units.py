@@ -686,8 +686,8 @@ def test_an_open_hand_holds_nothing_and_what_it_let_go_of_is_in_the_persons_hand
              Atom("free", ("person", "hand"))]
     readings = {}
     for opened in (False, True):
-        p = perc.perceive(frames, [rgb], [depth], pose, Flat(), Crop(), own_hand=np.array([1.0, 0.0, 1.0]), own_hand_open=opened)
-        assert p.objects["robothand"].open is opened
+        p = perc.perceive(frames, [rgb], [depth], pose, Flat(), Crop(), own_hand=np.array([1.0, 0.0, 1.0]), own_hand_empty=opened)
+        assert p.objects["robothand"].arm_empty is opened
         readings[opened] = model.probabilities(atoms, p)
     closed, opened = readings[False], readings[True]
     assert closed[atoms[0]] > 0.5 and closed[atoms[2]] < 0.5  # the crop alone: the robot still holds the cup

@@ -132,11 +132,21 @@ class ArmLimits:
     workspace_min_z: float = -0.1  # m, relative to the arm base: never drive into the base plate
 
 
+FINGERS_ON_NOTHING = 0.95  # of the closed command's closure: fingers closed this far have nothing between them
+
+
 @dataclasses.dataclass
 class ArmState:
     joints: tuple[float, ...]
     hand_closed: bool
     holding: str | None = None  # what the hand holds, where the backend knows it
+    closure: float | None = None  # the fingers' closure, 1 all the way (the closed command's), where the arm reports it
+
+    @property
+    def holds_nothing(self) -> bool:
+        """What the arm itself says of its hand: open, or closed all the way (fingers that close on an item stop
+        at its width; an item that slips out leaves them closing on nothing)."""
+        return not self.hand_closed or (self.closure is not None and self.closure >= FINGERS_ON_NOTHING)
 
 
 class Arm(Device):

@@ -188,7 +188,8 @@ class JacoRosbridge(Arm):
         fingers = [by_name[k] / FINGER_RAD_PER_UNIT for k in by_name if k.startswith(f"{r}_joint_finger")]
         middle = (self.config.finger_open + self.config.finger_closed) / 2
         closed = sum(fingers) / len(fingers) > middle if fingers else self._hand_closed
-        return ArmState(joints=joints, hand_closed=closed)
+        closure = sum(fingers) / len(fingers) / self.config.finger_closed if fingers and self.config.finger_closed > 0 else None
+        return ArmState(joints=joints, hand_closed=closed, closure=closure)
 
     # ------------------------------------------------------------ plumbing
 

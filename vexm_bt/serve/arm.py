@@ -10,7 +10,7 @@ hands goals to :class:`ArmBridge` from its thread; the main loop runs them, a sl
   the orientation sets the first pitch tried) through :meth:`SimArm.solve`;
 * finger positions (encoder units, 6000 = the sim hand closed) at the hand's speed.
 
-The hand acts as the sim world's grasp does: closing within :data:`GRASP_REACH` of an item's
+The hand acts as the sim world's grasp does: closing within :data:`vexm_bt.sim.lab.GRASP_REACH` of an item's
 grasp point (mid-height from the front, near the top from above, :meth:`Lab.grasp_point
 <vexm_bt.sim.lab.Lab.grasp_point>`) attaches the item, and the fingers stop on it. Opening lets
 go: into the person's hand when it is within reach and free, else the item falls where it is.
@@ -39,7 +39,6 @@ from vexm_bt.sim.truth import HANDS_CLOSE
 UNITS_PER_RAD = 6000.0 / rb.FINGER_CLOSED  # kinova finger encoder units per sim finger radian
 MAX_UNITS = 6800.0
 HOLD = 0.6 * rb.FINGER_CLOSED  # where the fingers stop on a held item (as SimArm.set_hand)
-GRASP_REACH = 0.05  # m from the grasp point, as the sim world's grasp checks
 HAND_OVER_REACH = 1.6 * HANDS_CLOSE  # m from the person's hand, as the sim world's hand-over
 LID_REACH, LID_DWELL, LID_RATE = 0.06, 0.3, 1.0  # m, s, share of the full swing per second
 SLIP_LIFT = 0.05  # m a slipping item is lifted (or the base moves) before it falls
@@ -209,7 +208,7 @@ class ArmBridge:
         step = self.arm.hand_speed * dt
         new = goal if abs(goal - now) <= step else now + math.copysign(step, goal - now)
         if new > now and held is None and new >= HOLD > now - 1e-9:  # the fingers meet what is between them
-            item = self._graspable()
+            item = self.lab.graspable()
             if item is not None:
                 self._grasp(item)
                 new = goal = min(target, HOLD)
@@ -224,18 +223,6 @@ class ArmBridge:
         return True
 
     # ------------------------------------------------------------ the hand on things
-
-    def _graspable(self) -> str | None:
-        scene, tcp = self.scene, self.scene.robot.tcp()
-        best, best_d = None, GRASP_REACH
-        for item in scene.items:
-            if scene.holder_of(item):
-                continue
-            for front in (False, True):
-                d = float(np.linalg.norm(tcp - self.lab.grasp_point(item, front)))
-                if d <= best_d:
-                    best, best_d = item, d
-        return best
 
     def _grasp(self, item: str) -> None:
         self.scene.attach(item, "robot")
@@ -254,10 +241,7 @@ class ArmBridge:
             return
         if body.tcp()[2] - slip["z"] >= SLIP_LIFT or math.dist(slip["at"], (body.x, body.y)) >= SLIP_LIFT:
             self.slip = None
-            self.faults.drop_beside_robot("grasp_slip", f"lift {item}", item, SIDEWAYS)
-            if self.hand is None:
-                body.set_fingers(rb.FINGER_CLOSED)  # nothing left to stop them
-                self.scene.touch()
+            self.faults.drop_beside_robot("grasp_slip", f"lift {item}", item, SIDEWAYS)  # the fingers close on nothing
 
     def _let_go(self, item: str) -> None:
         scene = self.scene

@@ -20,7 +20,7 @@ from vexm_bt.robot.skills import SIGNATURES  # the lab domain's parameter lists,
 from vexm_bt.sim import robot as rb
 from vexm_bt.sim.drivers import FRONT_PITCHES, TOP_PITCHES
 from vexm_bt.sim.geometry import wrap
-from vexm_bt.sim.lab import ActionGoal, Lab, Phase, Timed
+from vexm_bt.sim.lab import GRASP_REACH, ActionGoal, Lab, Phase, Timed
 from vexm_bt.sim.truth import CLOSE, HANDS_CLOSE
 
 LOCALIZE_RANGE = 3.0  # m: the person detector's range
@@ -212,7 +212,7 @@ def _pick(lab: Lab, step: str, item: str, where: str, fault: str | None) -> list
         return grip - 0.1 * lab.towards(grip) if front else grip + np.array([0, 0, 0.1])
 
     def attach():
-        if float(np.linalg.norm(scene.robot.tcp() - state["grip"])) > 0.05:
+        if float(np.linalg.norm(scene.robot.tcp() - state["grip"])) > GRASP_REACH:
             return f"the hand did not get to {item}"
         scene.attach(item, "robot")
         return None

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -232,6 +232,8 @@ class SimArm(_Device, Arm):
         # where the grasp point was (world frame) when the fingers were last told to close; None once told to open:
         # the arm's own record of where it took hold (the vision checks ask the stream what it saw there)
         self.closed_at: np.ndarray | None = None
+        # what lies between the fingers now (the lab's grasp rule), where they stop when closing; None: nothing known
+        self.between_fingers: Callable[[], str | None] | None = None
 
     def _set(self, q) -> None:
         self.scene.robot.set_arm(q)
@@ -269,8 +271,9 @@ class SimArm(_Device, Arm):
         return self.move_joints(to_jaco(rb.STOW))
 
     def set_hand(self, closed: bool) -> GoalHandle:
-        # fingers stop on what they hold
-        target = rb.FINGER_CLOSED * (0.6 if self.scene.held_by("robot") else 1.0) if closed else rb.FINGER_OPEN
+        # fingers stop on what they hold, or on what lies between them
+        on_item = self.scene.held_by("robot") or (self.between_fingers is not None and self.between_fingers())
+        target = rb.FINGER_CLOSED * (0.6 if on_item else 1.0) if closed else rb.FINGER_OPEN
         body = self.scene.robot
         self.closed_at = body.tcp().copy() if closed else None
         return _JointMove(self, lambda: (body.fingers(),), lambda q: body.set_fingers(q[0]), (target,), self.hand_speed,
@@ -278,7 +281,8 @@ class SimArm(_Device, Arm):
 
     def state(self) -> ArmState:
         body = self.scene.robot
-        return ArmState(to_jaco(body.arm()), body.fingers() > rb.FINGER_CLOSED / 2, self.scene.held_by("robot"))
+        return ArmState(to_jaco(body.arm()), body.fingers() > rb.FINGER_CLOSED / 2, self.scene.held_by("robot"),
+                        body.fingers() / rb.FINGER_CLOSED)
 
     def stop(self) -> None:
         """Kinematic joints stop the moment nothing moves them."""

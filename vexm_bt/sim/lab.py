@@ -29,6 +29,7 @@ from vexm_bt.sim.scene import Scene
 from vexm_bt.sim.shapes import parts_extent
 from vexm_bt.sim.truth import FLOOR_REACH, Truth
 
+GRASP_REACH = 0.05  # m: closing fingers take an item whose grasp point is this near the hand's (the grasp checks it)
 SIDEWAYS = (math.radians(70), math.radians(150))  # bearings off the heading where a slipped object lands
 GRIP_CLEARANCE = 0.003  # m: how far above the arm's workspace floor the grasp point stays
 LANDING_SLACK = 0.2  # m: what a dropped thing may tumble or roll from its spot and still be picked up
@@ -65,6 +66,21 @@ class Lab:
     def __post_init__(self) -> None:
         p = self.scene.person
         self.person_seen = (p.x, p.y, p.yaw)
+        self.rig.arm.between_fingers = self.graspable  # closing fingers stop on it
+
+    def graspable(self) -> str | None:
+        """The free item whose grasp point (from above or the front) lies within GRASP_REACH of the robot's
+        grasp point, the nearest: what closing fingers take."""
+        scene, tcp = self.scene, self.scene.robot.tcp()
+        best, best_d = None, GRASP_REACH
+        for item in scene.items:
+            if scene.holder_of(item):
+                continue
+            for front in (False, True):
+                d = float(np.linalg.norm(tcp - self.grasp_point(item, front)))
+                if d <= best_d:
+                    best, best_d = item, d
+        return best
 
     # -------------------------------------------------------------- phases
     do = staticmethod(instant_phase)

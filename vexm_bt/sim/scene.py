@@ -330,7 +330,11 @@ class Scene:
         self.release(item)
 
     def drop(self, item: str, x: float, y: float, height: float = 0.12, rng: np.random.Generator | None = None) -> None:
-        """Let an item fall from a little above (x, y), tumbling: where it lands is physics' business."""
+        """Let an item fall from a little above (x, y), tumbling: where it lands is physics' business. Where it
+        slips from the robot's closed hand, the fingers close the rest of the way (the Jaco's keep their grip
+        current on, and nothing stops them now)."""
+        if self.held_by("robot") == item and self.robot.fingers() > FINGER_CLOSED / 2:
+            self.robot.set_fingers(FINGER_CLOSED)
         self.detach(item)
         body = self.items[item]
         rng = rng or np.random.default_rng(0)

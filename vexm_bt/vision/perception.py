@@ -34,7 +34,7 @@ class PerceivedObject:
     geometry: ObjectGeometry
     holding: float | None = None  # hands only: probability that the hand holds something
     grasp: dict[str, float] | None = None  # the robot's hand, with a grasp classifier: P(empty), P(item) from its crop
-    open: bool = False  # the robot's own hand with its fingers open (the arm says so): it holds nothing
+    arm_empty: bool = False  # the robot's own hand, and its arm says it holds nothing (ArmState.holds_nothing)
     centre_depth: tuple[float, float] = (0.0, 0.0)  # the box's central half: median depth read, share without one
 
 
@@ -78,16 +78,17 @@ def merge_hands(stable: Sequence[StableBox]) -> list[tuple[str, StableBox, float
 
 
 def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], depths: Sequence[np.ndarray], pose: CameraPose,
-             segmenter: Segmenter, grasp=None, own_hand: np.ndarray | None = None, own_hand_open: bool = False) -> Perception:
+             segmenter: Segmenter, grasp=None, own_hand: np.ndarray | None = None, own_hand_empty: bool = False) -> Perception:
     """Stable boxes over the buffer, each segmented (eq. 2) in the frame it came from and back-projected. With a
     grasp classifier (vexm_bt/vision/grasp.py) the robot's hand's crop says what it holds, and its holding
     probability is 1 - P(empty). ``own_hand``: where the arm's forward kinematics puts the robot's grasp point
     (base frame); a robot-hand box around its pixel is the robot's own hand for certain (p = 1), whatever the
     detector's confidence: the robot knows where its hand is, the pixels say what is in it; where the detector
     finds no robot hand there, the box is drawn around that pixel (:func:`kinematic_hand_box`), and a robot-hand
-    box elsewhere is dropped (the hand out of view or hidden is not in the picture). ``own_hand_open``: the
-    arm's fingers are open, so that hand holds nothing, whatever its crop shows (after a hand-over the crop sees
-    the item in the person's hand beside the gripper and cannot tell whose hand it is in)."""
+    box elsewhere is dropped (the hand out of view or hidden is not in the picture). ``own_hand_empty``: the
+    arm says its hand holds nothing (fingers open, or closed all the way on nothing), whatever its crop shows
+    (after a hand-over the crop sees the item in the person's hand beside the gripper and cannot tell whose hand
+    it is in; after a slip it read the empty fingers as holding a spanner)."""
     stable = stable_boxes(frames)
     h, w = depths[0].shape
     saliencies: dict[int, np.ndarray] = {}
@@ -112,10 +113,10 @@ def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], dept
         if contents is not None:
             holding = 1.0 - contents["empty"]
         own = name == "robothand" and pixel is not None and _box_holds(sb.box, pixel)
-        if own and own_hand_open:
+        if own and own_hand_empty:
             holding = 0.0
         prob = 1.0 if own else sb.prob
-        objects[name] = PerceivedObject(name, prob, sb.box, seg, geom, holding, contents, own and own_hand_open,
+        objects[name] = PerceivedObject(name, prob, sb.box, seg, geom, holding, contents, own and own_hand_empty,
                                         centre_depth(sb.box, depths[f]))
     return Perception(objects, pose, (w, h), None if own_hand is None else np.asarray(own_hand, dtype=float))
 

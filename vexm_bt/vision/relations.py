@@ -188,7 +188,7 @@ class RelationModel:
                 continue
             if pred == "holding":
                 hand = p.objects.get(AGENT_HAND.get(atom.args[0], ""))
-                if hand is not None and hand.open:  # fingers open: the hand holds nothing
+                if hand is not None and hand.arm_empty:  # the arm says the hand holds nothing
                     out[atom] = 0.0
                     continue
                 if hand is not None and hand.grasp is not None:  # what the hand's crop shows (grasp.py)
@@ -254,7 +254,7 @@ def given_at_gripper(p) -> float | None:
     """P(the person's hand at the robot's gripper holds the item there), or None where the robot hand's crop
     does not show the person's hand at the gripper (P(close) < 0.5). One item is at the gripper and it is in one
     hand: the person holds it where their hand holds something and the robot's does not,
-    P(close) P(holds) P(empty) (P(empty) = 1 where the arm says its fingers are open). Whether the person's hand
+    P(close) P(holds) P(empty) (P(empty) = 1 where the arm says its hand holds nothing). Whether the person's hand
     holds something is the more certain of the two that see it: the crop, and the hands detector's holding
     class on a person's hand it finds at the gripper (the crop read 0.29 on a hand the detector saw holding the
     cup at 1.0)."""
@@ -266,7 +266,7 @@ def given_at_gripper(p) -> float | None:
     person_hand = p.objects.get("hand")
     if person_hand is not None and person_hand.holding is not None and at_hand(person_hand.box, own.box):
         holds = max(holds, person_hand.prob * person_hand.holding)
-    return own.prob * crop[CLOSE] * holds * (1.0 if own.open else crop["empty"])
+    return own.prob * crop[CLOSE] * holds * (1.0 if own.arm_empty else crop["empty"])
 
 
 def candidate_atoms(names, perceived) -> list[Atom]:

@@ -63,9 +63,9 @@ class VisualStream:
         # where the arm's forward kinematics puts the robot's grasp point now (base frame), or None: set by a world
         # whose robot reads its arm (perception.perceive says what it is for)
         self.own_hand: Callable[[], np.ndarray | None] | None = None
-        # whether the arm's fingers are open now (an open hand holds nothing), or None: set by a world whose robot
-        # reads its fingers
-        self.own_hand_open: Callable[[], bool] | None = None
+        # whether the arm says its hand holds nothing now (fingers open, or closed all the way), or None: set by a
+        # world whose robot reads its fingers
+        self.own_hand_empty: Callable[[], bool] | None = None
 
     def reset(self) -> None:
         """A new execution state: the old frames no longer show the world."""
@@ -91,8 +91,8 @@ class VisualStream:
             raise RuntimeError("the stream has no frame: push one first")
         dets, rgbs, depths = zip(*self.frames)
         hand = self.own_hand() if self.own_hand is not None else None
-        hand_open = self.own_hand_open() if self.own_hand_open is not None else False
-        return perceive(dets, rgbs, depths, self.pose, self.segmenter, self.grasp, hand, hand_open)
+        hand_empty = self.own_hand_empty() if self.own_hand_empty is not None else False
+        return perceive(dets, rgbs, depths, self.pose, self.segmenter, self.grasp, hand, hand_empty)
 
     def open_channel(self, u: Iterable[Atom]) -> Channel:
         """V for the atoms ``u`` from the frames in the buffer."""

@@ -66,7 +66,7 @@ class VisionChecks:
         if stream is not None:  # the arm's joints say where the robot's own hand is (the sim's body is its kinematics)
             body = lab.scene.robot
             stream.own_hand = lambda: body.to_base(body.tcp())
-            stream.own_hand_open = lambda: not lab.rig.arm.state().hand_closed  # and its fingers whether it is open
+            stream.own_hand_empty = lambda: lab.rig.arm.state().holds_nothing  # and its fingers whether it holds nothing
 
     def _write_map(self, tag: str) -> None:
         """A mental map of the last channel: written for failing checks and search steps, the moments worth seeing."""
@@ -242,14 +242,20 @@ class VisionChecks:
         closed. The crop alone misnames a held screwdriver as a hammer (their handles alike, the rest hidden by
         the fingers); a slip still reads as an empty hand. Likewise Holding(person, x) for the item the fingers let go of, where the crop shows the
         person's hand at the gripper holding something (relations.given_at_gripper): the detector often misses a
-        small item in the person's fingers. Only ever raised."""
+        small item in the person's fingers. Free(robot, robothand) where the arm says its hand holds nothing
+        (ArmState.holds_nothing: open, or closed all the way), whether the hand is in view or not. Only ever
+        raised."""
         item = self.in_hand[1] if self.in_hand is not None else None
+        if self.lab.rig.arm.state().holds_nothing:  # the arm's word on its own hand, in view or not
+            for atom in atoms:
+                if atom == Atom("free", ("robot", "robothand")):
+                    values[atom] = 1.0
         hand = perception.objects.get("robothand") if perception is not None else None
         if hand is None or hand.grasp is None:
             return
         given = given_at_gripper(perception) if self.let_go is not None else None
         for atom in atoms:
-            if atom.predicate == "holding" and atom.args == ("robot", item) and not hand.open:
+            if atom.predicate == "holding" and atom.args == ("robot", item) and not hand.arm_empty:
                 values[atom] = max(values.get(atom, 0.0), hand.prob * (1.0 - hand.grasp["empty"]))
             elif atom.predicate == "holding" and atom.args == ("person", self.let_go) and given is not None:
                 values[atom] = max(values.get(atom, 0.0), given)
@@ -428,7 +434,7 @@ class VisionChecks:
         on nothing, and its box holds the floor or the table behind it: those points lie), and the fingers are
         not open (an item just let go of lies below the open hand)."""
         hand, item = perception.objects.get("robothand"), perception.objects.get(name)
-        return hand is not None and item is not None and hand.prob >= 0.5 and not hand.open and at_hand(item.box, hand.box)
+        return hand is not None and item is not None and hand.prob >= 0.5 and not hand.arm_empty and at_hand(item.box, hand.box)
 
     def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
         """The probability of every sensed atom about ``names`` over the objects in view."""
