@@ -294,3 +294,20 @@ def test_the_arm_that_holds_nothing_makes_its_hand_free_in_view_or_not(lab):
         assert values[free] == 1.0
     finally:
         body.set_fingers(saved)
+
+
+def test_the_person_in_front_of_the_base_not_of_the_head(lab):
+    """InFront(robot, person) is about the base's heading: a head turned back to a person behind the base sees them."""
+    checks = VisionChecks(lab, stream=None)
+    seg = cup_on_table_perception().objects["cup"].segment
+
+    def seen_with_head_at(pan: float) -> Perception:
+        fwd = np.array([math.cos(pan), math.sin(pan), 0.0])
+        pose = CameraPose(290.0, 290.0, 160.0, 120.0, np.array([-0.09, 0.0, 1.24]), fwd, np.array([0.0, 0.0, 1.0]))
+        box = (37.0, 0.0, 251.0, 240.0)
+        person = PerceivedObject("person", 0.9, box, seg, ObjectGeometry(box, np.zeros((0, 3)), 0.0, 0.0), centre_depth=(0.9, 0.0))
+        return Perception({"person": person}, pose, (320, 240))
+
+    assert checks._person_in_front(seen_with_head_at(0.0)) == pytest.approx(0.9)
+    assert checks._person_in_front(seen_with_head_at(math.radians(120))) == 0.0  # the base turned away
+    assert checks._person_in_front(Perception({}, seen_with_head_at(0.0).pose, (320, 240))) is None  # not seen: the network's

@@ -17,6 +17,7 @@ robot's map, its odometry, its arm and what the stream saw).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -192,6 +193,11 @@ class VisionChecks:
         self._map_values(wanted, perception, values)
         self._held_values(atoms, perception, values)
         self._person_values(wanted, perception, values)
+        in_front = Atom("infront", ("robot", "person"))
+        if in_front in atoms:
+            geometric = self._person_in_front(perception)
+            if geometric is not None:
+                values[in_front] = geometric
         self._container_values(check, values)
 
     def _map_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
@@ -261,28 +267,52 @@ class VisionChecks:
                 values[atom] = max(values.get(atom, 0.0), given)
 
     @staticmethod
-    def _person_close(perception) -> float:
-        """p(person) where the person stands within place.CLOSE of the robot's centre (0: too far, or not told),
-        by any of three readings. The feet: where the bottom of their box meets the floor (a box cut off by the
-        image's bottom edge has them nearer still). The body: the depth read at the centre of their box (the
-        segmentation can settle on the wall behind a shirt of the wall's colour). Or a hole there, with the
-        person filling the image's height: a person under PERSON_TALLEST seen so is nearer than the sensor's far
-        limit, so the hole means nearer than its least range. The relation network read CloseTo(robot, person)
-        0.27-0.5 at an approach's standoff, where the person fills the image with the head level."""
+    def _person_points(perception) -> tuple[float, list[np.ndarray]]:
+        """p(person) and where the person is (base-frame points), by up to three readings, the surest first
+        (none: not seen). The body: the depth read at the centre of their box (the segmentation can settle on
+        the wall behind a shirt of the wall's colour). A hole there, with the person filling the image's height:
+        a person under PERSON_TALLEST seen so is nearer than the sensor's far limit, so the hole means nearer
+        than its least range (the point at that range on the ray through the box's centre, the furthest they
+        can be). The feet: where the bottom of their box meets the floor (a box cut off by the image's bottom
+        edge has them nearer still)."""
         person = perception.objects.get("person") if perception is not None else None
         if person is None:
-            return 0.0
+            return 0.0, []
         pose = perception.pose
         x0, y0, x1, y1 = person.box
-        u, v = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
-        feet = pose.on_floor(u, y1 - 1.0)
+        u, v = np.array([0.5 * (x0 + x1)]), np.array([0.5 * (y0 + y1)])
         depth, holes = person.centre_depth
-        body = pose.back_project(np.array([u]), np.array([v]), np.array([depth]))[0] if depth > 0 else None
         height = perception.image_size[1]
         fills_height = y0 <= 1.0 and y1 >= height - 1.0 and PERSON_TALLEST * pose.fy / height < DEPTH_RANGE[1]
-        unread = pose.eye + DEPTH_RANGE[0] * pose.forward  # the furthest a hole in the depth can be
-        near = [p for p in (feet, body, unread if fills_height and holes >= NO_DEPTH else None) if p is not None]
-        return person.prob if any(float(np.hypot(p[0], p[1])) <= place.CLOSE for p in near) else 0.0
+        points = []
+        if depth > 0:
+            points.append(pose.back_project(u, v, np.array([depth]))[0])
+        elif fills_height and holes >= NO_DEPTH:
+            points.append(pose.back_project(u, v, np.array([DEPTH_RANGE[0]]))[0])
+        feet = pose.on_floor(float(u[0]), y1 - 1.0)
+        if feet is not None:
+            points.append(feet)
+        return person.prob, points
+
+    @classmethod
+    def _person_close(cls, perception) -> float:
+        """p(person) where a reading of :meth:`_person_points` puts the person within place.CLOSE of the robot's
+        centre (0: too far, or not told). The relation network read CloseTo(robot, person) 0.27-0.5 at an
+        approach's standoff, where the person fills the image with the head level."""
+        prob, points = cls._person_points(perception)
+        return prob if any(float(np.hypot(p[0], p[1])) <= place.CLOSE for p in points) else 0.0
+
+    @classmethod
+    def _person_in_front(cls, perception) -> float | None:
+        """InFront(robot, person) by the truth's rule for a landmark, the base's heading within place.FACING of
+        the person and they within place.FACING_RANGE, from the surest reading of :meth:`_person_points`
+        (None: the person not seen). The relation network reads the image, whose heading is the head's: with the
+        base turned away and the head turned back to the person it read 0.63."""
+        prob, points = cls._person_points(perception)
+        if not points:
+            return None
+        x, y = float(points[0][0]), float(points[0][1])
+        return prob if abs(math.atan2(y, x)) <= place.FACING and math.hypot(x, y) <= place.FACING_RANGE else 0.0
 
     @staticmethod
     def _hands_close(perception) -> float:
