@@ -246,9 +246,10 @@ class VisionChecks:
         the most probable: the detector may call one screwdriver a spanner too, and a hammer grasped by its
         handle has its centre as far from the fingers as the screwdriver beside it), kept while they stay
         closed. The crop alone misnames a held screwdriver as a hammer (their handles alike, the rest hidden by
-        the fingers); a slip still reads as an empty hand. Likewise Holding(person, x) for the item the fingers let go of, where the crop shows the
-        person's hand at the gripper holding something (relations.given_at_gripper): the detector often misses a
-        small item in the person's fingers. Free(robot, robothand) where the arm says its hand holds nothing
+        the fingers); a slip still reads as an empty hand. Likewise Holding(person, x) for the item the fingers
+        let go of, where the crop shows the person's hand at the gripper holding something
+        (relations.given_at_gripper): the detector often misses a small item in the person's fingers.
+        Free(robot, robothand) where the arm says its hand holds nothing
         (ArmState.holds_nothing: open, or closed all the way), whether the hand is in view or not. Only ever
         raised."""
         item = self.in_hand[1] if self.in_hand is not None else None
