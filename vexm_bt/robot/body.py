@@ -33,6 +33,7 @@ JACO_OFFSET = (0.0, math.pi, math.pi, 0.0, 0.0, 0.0)
 # internal angles: folded down the robot's right side, out of the camera's forward view, hand down
 STOW = (-math.pi / 2, 0.2, 2.75, 0.0, math.pi - 2.95, 0.0)
 FINGER_OPEN, FINGER_CLOSED = 0.0, 0.55
+FINGER_HOLD = 0.6 * FINGER_CLOSED  # where closing fingers stop on an item between them
 
 # hand pitches tried in order (from straight up: pi points the hand down, pi/2 straight ahead)
 TOP_PITCHES = (math.pi, 5 * math.pi / 6, 3 * math.pi / 4, 2 * math.pi / 3, math.pi / 2)

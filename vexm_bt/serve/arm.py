@@ -38,7 +38,7 @@ from vexm_bt.sim.truth import HANDS_CLOSE
 
 UNITS_PER_RAD = 6000.0 / rb.FINGER_CLOSED  # kinova finger encoder units per sim finger radian
 MAX_UNITS = 6800.0
-HOLD = 0.6 * rb.FINGER_CLOSED  # where the fingers stop on a held item (as SimArm.set_hand)
+HOLD = rb.FINGER_HOLD  # where the fingers stop on a held item (as SimArm.set_hand)
 HAND_OVER_REACH = 1.6 * HANDS_CLOSE  # m from the person's hand, as the sim world's hand-over
 LID_REACH, LID_DWELL, LID_RATE = 0.06, 0.3, 1.0  # m, s, share of the full swing per second
 SLIP_LIFT = 0.05  # m a slipping item is lifted (or the base moves) before it falls

@@ -273,7 +273,7 @@ class SimArm(_Device, Arm):
     def set_hand(self, closed: bool) -> GoalHandle:
         # fingers stop on what they hold, or on what lies between them
         on_item = self.scene.held_by("robot") or (self.between_fingers is not None and self.between_fingers())
-        target = rb.FINGER_CLOSED * (0.6 if on_item else 1.0) if closed else rb.FINGER_OPEN
+        target = (rb.FINGER_HOLD if on_item else rb.FINGER_CLOSED) if closed else rb.FINGER_OPEN
         body = self.scene.robot
         self.closed_at = body.tcp().copy() if closed else None
         return _JointMove(self, lambda: (body.fingers(),), lambda q: body.set_fingers(q[0]), (target,), self.hand_speed,

@@ -18,6 +18,7 @@ from vexm_bt.robot.body import (  # noqa: F401  (re-exported: the simulator's mo
     ARM_MOUNT,
     CAMERA_OFFSET,
     FINGER_CLOSED,
+    FINGER_HOLD,
     FINGER_OPEN,
     HALF_LENGTH,
     HALF_WIDTH,

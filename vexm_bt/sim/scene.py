@@ -21,7 +21,7 @@ from vexm_bt.sim.bullet import bullet_client
 from vexm_bt.sim.bullet import pybullet as p
 from vexm_bt.sim.geometry import Rect, quat_yaw, yaw_quat
 from vexm_bt.sim.layout import Layout, Prop, make_layout, person_yaw
-from vexm_bt.sim.robot import CAMERA, FINGER_CLOSED, FINGERS, HAND, SHOULDER, RobotBody, solve_arm
+from vexm_bt.sim.robot import CAMERA, FINGER_CLOSED, FINGER_HOLD, FINGERS, HAND, SHOULDER, RobotBody, solve_arm
 from vexm_bt.sim.shapes import box, build_articulated, build_body
 
 TIME_STEP = 1.0 / 240.0
@@ -158,7 +158,7 @@ class Scene:
         self.detach(item)
         self.pb.resetBasePositionAndOrientation(self.items[item], (np.array(pos) + grip - (lo + hi) / 2).tolist(), orn)
         if holder == "robot":
-            self.robot.set_fingers(FINGER_CLOSED * 0.6)
+            self.robot.set_fingers(FINGER_HOLD)
         self.attach(item, holder)
 
     def reach_person_hand(self, short: float = 0.08) -> float:
