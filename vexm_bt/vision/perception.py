@@ -16,7 +16,7 @@ import numpy as np
 
 from vexm_bt.vision.detect import FrameDetections, StableBox, box_iou, stable_boxes
 from vexm_bt.vision.geometry import CameraPose, ObjectGeometry, object_geometry
-from vexm_bt.vision.segment import Segment, Segmenter, saliency
+from vexm_bt.vision.segment import Segment, Segmenter, box_slice, saliency
 
 HANDS = {"robothand": ("robothand_empty", "robothand_holding"), "hand": ("hand_empty", "hand_holding")}
 OWN_HAND_MARGIN = 0.15  # of the box's size on each side: the arm's forward kinematics may put the grasp point at the edge
@@ -129,10 +129,7 @@ def centre_depth(box: Sequence[float], depth: np.ndarray) -> tuple[float, float]
     An object nearer than the sensor's least range, or beyond its greatest, leaves a hole there."""
     x0, y0, x1, y1 = box
     qx, qy = 0.25 * (x1 - x0), 0.25 * (y1 - y0)
-    h, w = depth.shape
-    c0, c1 = max(int(x0 + qx), 0), min(int(np.ceil(x1 - qx)), w)
-    r0, r1 = max(int(y0 + qy), 0), min(int(np.ceil(y1 - qy)), h)
-    patch = depth[r0:r1, c0:c1]
+    patch = depth[box_slice((x0 + qx, y0 + qy, x1 - qx, y1 - qy), depth.shape)]
     if not patch.size:
         return 0.0, 0.0
     read = patch[patch > 0]

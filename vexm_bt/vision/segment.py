@@ -40,7 +40,8 @@ def saliency(features: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return cv2.resize(z, size, interpolation=cv2.INTER_LINEAR)
 
 
-def _box_slice(box, shape) -> tuple[slice, slice]:
+def box_slice(box, shape) -> tuple[slice, slice]:
+    """The rows and columns of a box (x0, y0, x1, y1) in an image of ``shape``, clipped to it, one pixel at least."""
     h, w = shape
     x0, y0 = max(int(np.floor(box[0])), 0), max(int(np.floor(box[1])), 0)
     x1, y1 = min(int(np.ceil(box[2])), w), min(int(np.ceil(box[3])), h)
@@ -49,7 +50,7 @@ def _box_slice(box, shape) -> tuple[slice, slice]:
 
 def observations(box, rgb: np.ndarray, depth: np.ndarray, sal: np.ndarray) -> tuple[np.ndarray, float] | None:
     """The box's top-25 observations (n, 4): RGB and depth offset; and their median depth. None without depth readings."""
-    rows, cols = _box_slice(box, depth.shape)
+    rows, cols = box_slice(box, depth.shape)
     d = depth[rows, cols]
     valid = np.flatnonzero(np.isfinite(d.ravel()) & (d.ravel() > 0))
     if valid.size < 3:
@@ -127,7 +128,7 @@ class Segmenter:
 
     def segment(self, cls: str, box, rgb: np.ndarray, depth: np.ndarray, sal: np.ndarray) -> Segment:
         """The segmentation of a box of class ``cls`` (eq. 2); classes without a mixture keep every depth pixel near the box's."""
-        rows, cols = _box_slice(box, depth.shape)
+        rows, cols = box_slice(box, depth.shape)
         d = depth[rows, cols]
         valid = np.isfinite(d) & (d > 0)
         obs = observations(box, rgb, depth, sal)
