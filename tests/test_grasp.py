@@ -145,12 +145,18 @@ def test_which_item_is_held_takes_the_detector_where_it_finds_the_item_at_the_ha
     assert grasp.at_hand((0, 0, 10, 10), hand) is False and grasp.at_hand((110, 110, 120, 120), hand) is True
 
 
-def test_the_persons_hand_at_the_gripper_reads_the_crop():
+def _cup_with_robot_hand(crop: dict, holding: float):
+    """The cup-on-table perception with the robot's hand beside the cup, its crop reading ``crop``."""
     p = cup_on_table_perception()
     cup = p.objects["cup"]
-    crop = {c: 0.0 for c in grasp.CLASSES} | {"empty": 0.9, grasp.CLOSE: 0.9, grasp.HOLDS: 0.8}
     p.objects["robothand"] = PerceivedObject("robothand", 1.0, (140.0, 90.0, 180.0, 140.0), cup.segment, cup.geometry,
-                                             holding=0.1, grasp=crop)
+                                             holding=holding, grasp=crop)
+    return p, cup
+
+
+def test_the_persons_hand_at_the_gripper_reads_the_crop():
+    crop = {c: 0.0 for c in grasp.CLASSES} | {"empty": 0.9, grasp.CLOSE: 0.9, grasp.HOLDS: 0.8}
+    p, cup = _cup_with_robot_hand(crop, holding=0.1)
     model = relation_model(0.8)
     free, holds_cup = Atom("free", ("person", "hand")), Atom("holding", ("person", "cup"))
     holds_hammer = Atom("holding", ("person", "hammer"))
@@ -170,11 +176,8 @@ def test_the_persons_hand_at_the_gripper_reads_the_crop():
 
 
 def test_the_persons_hand_holds_by_the_more_certain_of_the_crop_and_the_hands_detector():
-    p = cup_on_table_perception()
-    cup = p.objects["cup"]
     crop = {c: 0.0 for c in grasp.CLASSES} | {"empty": 1.0, grasp.CLOSE: 0.85, grasp.HOLDS: 0.29}
-    p.objects["robothand"] = PerceivedObject("robothand", 1.0, (140.0, 90.0, 180.0, 140.0), cup.segment, cup.geometry,
-                                             holding=0.0, grasp=crop)
+    p, cup = _cup_with_robot_hand(crop, holding=0.0)
     assert relations.given_at_gripper(p) == pytest.approx(0.85 * 0.29)  # no person's hand detected: the crop says
     hand = PerceivedObject("hand", 0.62, (170.0, 80.0, 200.0, 115.0), cup.segment, cup.geometry, holding=1.0)
     p.objects["hand"] = hand

@@ -281,16 +281,15 @@ class VisionChecks:
             return 0.0, []
         pose = perception.pose
         x0, y0, x1, y1 = person.box
-        u, v = np.array([0.5 * (x0 + x1)]), np.array([0.5 * (y0 + y1)])
         depth, holes = person.centre_depth
         height = perception.image_size[1]
         fills_height = y0 <= 1.0 and y1 >= height - 1.0 and PERSON_TALLEST * pose.fy / height < DEPTH_RANGE[1]
         points = []
         if depth > 0:
-            points.append(pose.back_project(u, v, np.array([depth]))[0])
+            points.append(_box_centre_at(pose, person.box, depth))
         elif fills_height and holes >= NO_DEPTH:
-            points.append(pose.back_project(u, v, np.array([DEPTH_RANGE[0]]))[0])
-        feet = pose.on_floor(float(u[0]), y1 - 1.0)
+            points.append(_box_centre_at(pose, person.box, DEPTH_RANGE[0]))
+        feet = pose.on_floor(0.5 * (x0 + x1), y1 - 1.0)
         if feet is not None:
             points.append(feet)
         return person.prob, points
@@ -329,12 +328,11 @@ class VisionChecks:
             return 0.0
         pose = perception.pose
         x0, y0, x1, y1 = hand.box
-        u, v = np.array([0.5 * (x0 + x1)]), np.array([0.5 * (y0 + y1)])
         depth, holes = hand.centre_depth
         if depth > 0:
-            point = pose.back_project(u, v, np.array([depth]))[0]
+            point = _box_centre_at(pose, hand.box, depth)
         elif holes >= NO_DEPTH and min(x1 - x0, y1 - y0) >= PERSON_HAND * pose.fx / DEPTH_RANGE[1]:
-            far = pose.back_project(u, v, np.array([DEPTH_RANGE[0]]))[0]  # the ray, from the eye to the least range
+            far = _box_centre_at(pose, hand.box, DEPTH_RANGE[0])  # the ray, from the eye to the least range
             ray = far - pose.eye
             t = float(np.clip((np.asarray(tcp) - pose.eye) @ ray / (ray @ ray), 0.0, 1.0))
             point = pose.eye + t * ray
@@ -508,3 +506,9 @@ def what_a_repair_may_believe(values: dict[Atom, float], prob) -> dict[Atom, flo
             for a in atoms:
                 del out[a]
     return out
+
+
+def _box_centre_at(pose: CameraPose, box, depth: float) -> np.ndarray:
+    """The base-frame point at the centre of an image box, ``depth`` metres along the optical axis."""
+    x0, y0, x1, y1 = box
+    return pose.back_project(np.array([0.5 * (x0 + x1)]), np.array([0.5 * (y0 + y1)]), np.array([depth]))[0]
