@@ -272,6 +272,71 @@ def test_the_persons_hand_close_to_the_grasp_point_by_depth_or_by_its_hole(lab):
     assert values[close] == pytest.approx(0.9)
 
 
+def test_an_item_seen_in_the_container_the_hand_let_go_over_is_the_one_let_go_whatever_its_name(lab):
+    checks = VisionChecks(lab, stream=None)
+    rect, z0, _ = lab.scene.layout.props["toolbox"].inner()
+    inside = Atom("inside", ("spanner", "toolbox"))
+    seen_as_other = _perception_with(lab, "spraybottle", (rect.cx, rect.cy, z0), prob=0.7)  # a spanner seen end-on
+    arm = lab.rig.arm
+    saved = arm.opened_at
+    try:
+        checks.let_go = "spanner"
+        arm.opened_at = np.array([rect.cx, rect.cy, 0.4])  # the fingers opened over the toolbox
+        values = {inside: 0.0}
+        checks._map_values([inside], seen_as_other, values)
+        assert values[inside] == pytest.approx(0.7)
+        missed = _perception_with(lab, "spraybottle", (*_floor_spot_near_robot(lab, 0.7), 0.0))  # it fell outside
+        values = {inside: 0.0}
+        checks._map_values([inside], missed, values)
+        assert values[inside] == 0.0
+        arm.opened_at = np.array([rect.cx + 1.0, rect.cy, 0.4])  # opened elsewhere: what is in the box is not it
+        values = {inside: 0.0}
+        checks._map_values([inside], seen_as_other, values)
+        assert values[inside] == 0.0
+        checks.let_go = "hammer"  # and the rule is about the item let go only
+        arm.opened_at = np.array([rect.cx, rect.cy, 0.4])
+        values = {inside: 0.0}
+        checks._map_values([inside], seen_as_other, values)
+        assert values[inside] == 0.0
+    finally:
+        arm.opened_at = saved
+
+
+def test_a_spot_behind_the_near_wall_is_hidden_and_one_by_the_far_wall_is_seen(lab):
+    from vexm_bt.robot.head import seen_over_walls
+    inner = lab.scene.layout.props["toolbox"].inner()
+    rect, z0, top = inner
+    # a robot 0.9 m from the box's centre, facing it along the box's own x axis
+    pose = (rect.cx - 0.9 * math.cos(rect.yaw), rect.cy - 0.9 * math.sin(rect.yaw), rect.yaw)
+    near = np.array([*rect.to_world(-rect.hx + 0.02, 0.0), z0 + 0.01])
+    far = np.array([*rect.to_world(rect.hx - 0.02, 0.0), z0 + 0.01])
+    assert not seen_over_walls(inner, pose, near)
+    assert seen_over_walls(inner, pose, far)
+    assert seen_over_walls(inner, pose, np.array([*rect.to_world(-rect.hx + 0.02, 0.0), top + 0.05]))  # above the walls
+
+
+def test_a_dispose_drops_where_the_camera_sees_over_the_walls(lab):
+    from vexm_bt.sim.drivers import TOP_PITCHES
+    prop, body = lab.scene.layout.props["toolbox"], lab.scene.robot
+    rect = prop.inner()[0]
+    saved = (body.x, body.y, body.yaw)
+    side = rect.yaw + math.pi / 2  # off the box's long side, where the reachable half is the near one
+    try:
+        for item in sorted(lab.scene.items):
+            hold = lab.hold_height(item, False)
+            body.set_pose(rect.cx - 0.75 * math.cos(side), rect.cy - 0.75 * math.sin(side), side)
+            here = (body.x, body.y, body.yaw)
+            spots = [sp for sp in lab._open_spots(item, "toolbox") if lab.reachable(np.array([sp[0], sp[1], sp[2] + hold]), TOP_PITCHES)]
+            if spots and all(not lab.spot_seen(item, "toolbox", sp[:3], here) for sp in spots):
+                stance = lab.pose_to_place(item, "toolbox", TOP_PITCHES, hold, seen=True)  # the dispose steps there
+                assert stance is not None, item
+                body.set_pose(*stance)
+            spot = lab.free_spot(item, "toolbox", TOP_PITCHES, hold)
+            assert spot is not None and lab.spot_seen(item, "toolbox", spot[:3], (body.x, body.y, body.yaw)), item
+    finally:
+        body.set_pose(*saved)
+
+
 def test_the_arm_that_holds_nothing_makes_its_hand_free_in_view_or_not(lab):
     checks = VisionChecks(lab, stream=None)
     free = Atom("free", ("robot", "robothand"))

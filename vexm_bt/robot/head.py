@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from vexm_bt.drivers.base import Camera, Frame, Intrinsics, PanTilt
-from vexm_bt.robot.body import CAMERA_OFFSET, PAN_MOUNT, TILT_HEIGHT, to_world
+from vexm_bt.robot.body import CAMERA_OFFSET, PAN_MOUNT, TILT_HEIGHT, head_angles, to_base, to_world
 from vexm_bt.robot.poses import Perception
 
 EYE_AHEAD = 0.02  # m: the optical centre ahead of the camera link's origin
@@ -33,6 +33,24 @@ def camera_pose(pose: Sequence[float], pan: float, tilt: float) -> tuple[np.ndar
     ox, oz = CAMERA_OFFSET[0] + EYE_AHEAD, CAMERA_OFFSET[2]  # the eye in the tilt frame (x along the optical axis, z up)
     eye = pan_base + np.array([0.0, 0.0, TILT_HEIGHT]) + ox * fwd + oz * up
     return eye, fwd, up
+
+
+def seen_over_walls(inner, pose: Sequence[float], point: Sequence[float], margin: float = 0.01) -> bool:
+    """Whether the camera of a robot at ``pose``, aimed at ``point`` inside an open box, sees it over the walls.
+
+    ``inner``: the box's inside as the map has it (its floor rectangle, bottom and top heights). The line of sight
+    must come down through the opening: where it crosses the walls' top it lies inside the rectangle (by
+    ``margin``). A point above the walls is always seen.
+    """
+    rect, _bottom, top = inner
+    point = np.asarray(point, dtype=float)
+    if point[2] >= top:
+        return True
+    eye, _, _ = camera_pose(pose, *head_angles(to_base(pose, point)))
+    if eye[2] <= top:
+        return False
+    at_top = eye + (eye[2] - top) / (eye[2] - point[2]) * (point - eye)
+    return rect.contains(float(at_top[0]), float(at_top[1]), -margin)
 
 
 def back_project(u: float, v: float, depth: float, k: Intrinsics, eye, fwd, up) -> np.ndarray:

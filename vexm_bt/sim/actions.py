@@ -261,12 +261,17 @@ def _put(lab: Lab, step: str, item: str, where: str, fault: str | None, kind: st
         return None
 
     def adjust():
-        # close to it but out of the arm's reach (a grasp off the floor stepped away): step back in
-        if lab.free_spot(item, where, pitches, state["hold"]) is not None:
+        # close to it but out of the arm's reach (a grasp off the floor stepped away): step back in; into a
+        # container, also where no spot within reach shows over its walls (its post-check must see the item)
+        body = scene.robot
+        spot = lab.free_spot(item, where, pitches, state["hold"])
+        if spot is not None and lab.spot_seen(item, where, spot[:3], (body.x, body.y, body.yaw)):
             return None
-        pose = lab.pose_to_place(item, where, pitches, state["hold"])
+        pose = lab.pose_to_place(item, where, pitches, state["hold"], seen=True)
+        if pose is None and spot is None:
+            pose = lab.pose_to_place(item, where, pitches, state["hold"])  # one it cannot see beats none
         if pose is None:
-            return None  # the spot check says why
+            return None  # the spot check says why, or the spot within reach is the best there is
         return lab.rig.base.go_to(lab.path_to(pose[:2]), pose[2], "step closer")
 
     def choose():

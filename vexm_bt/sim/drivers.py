@@ -232,6 +232,8 @@ class SimArm(_Device, Arm):
         # where the grasp point was (world frame) when the fingers were last told to close; None once told to open:
         # the arm's own record of where it took hold (the vision checks ask the stream what it saw there)
         self.closed_at: np.ndarray | None = None
+        # and where it was when they were last told to open (None until then): where the hand let go
+        self.opened_at: np.ndarray | None = None
         # what lies between the fingers now (the lab's grasp rule), where they stop when closing; None: nothing known
         self.between_fingers: Callable[[], str | None] | None = None
 
@@ -276,6 +278,8 @@ class SimArm(_Device, Arm):
         target = (rb.FINGER_HOLD if on_item else rb.FINGER_CLOSED) if closed else rb.FINGER_OPEN
         body = self.scene.robot
         self.closed_at = body.tcp().copy() if closed else None
+        if not closed:
+            self.opened_at = body.tcp().copy()
         return _JointMove(self, lambda: (body.fingers(),), lambda q: body.set_fingers(q[0]), (target,), self.hand_speed,
                           "close hand" if closed else "open hand")
 

@@ -18,6 +18,7 @@ from vexm_bt.atoms import Atom
 from vexm_bt.drivers.goals import GoalHandle, Phase, instant_phase
 from vexm_bt.drivers.goals import PhasedGoal as ActionGoal  # noqa: F401  (the lab actions' name for it)
 from vexm_bt.records import FaultRecord
+from vexm_bt.robot.head import seen_over_walls
 from vexm_bt.robot.stances import STEP_CLOSER, footprint_free, nearest_stance
 from vexm_bt.sim import robot as rb
 from vexm_bt.sim.drivers import TOP_PITCHES, SimRig
@@ -242,7 +243,8 @@ class Lab:
                   pose: tuple[float, float, float] | None = None) -> tuple[float, float, float, float] | None:
         """A free, reachable place for ``item`` on a surface or in a container: x, y, the height there, yaw.
 
-        Reachable from where the robot stands, or from ``pose``.
+        Reachable from where the robot stands, or from ``pose``. In a container, a spot the camera sees over the
+        walls comes first (:meth:`spot_seen`).
         """
         prop = self.scene.layout.props.get(surface)
         if prop is None:
@@ -257,14 +259,26 @@ class Lab:
             local = (c * (x - x0) + s * (y - y0), -s * (x - x0) + c * (y - y0))
             # straight ahead; into a box, towards its back, where the camera sees over the front wall
             depth = 0.3 * (-local[0] if prop.inner() is not None else abs(local[0] - 0.6))
-            candidates.append((abs(local[1]) + depth, x, y, z, yaw))
+            hidden = not self.spot_seen(item, surface, (x, y, z), (x0, y0, yaw0))
+            candidates.append((hidden, abs(local[1]) + depth, x, y, z, yaw))
         if not candidates:
             return None
-        return min(candidates)[1:]
+        return min(candidates)[2:]
+
+    def spot_seen(self, item: str, surface: str, spot: tuple[float, float, float], pose: tuple[float, float, float]) -> bool:
+        """Whether the camera of a robot at ``pose`` would see ``item`` put at ``spot``: on a surface always; in a
+        container where the middle of its height shows over the walls. A dispose out of sight leaves its
+        post-check blind (Inside read from pixels), so a drop where it can be seen is worth a step."""
+        inner = self.scene.layout.props[surface].inner()
+        if inner is None:
+            return True
+        middle = 0.5 * parts_extent(self.scene.plans[item].parts)[-1]
+        return seen_over_walls(inner, pose, np.array([spot[0], spot[1], spot[2] + middle]))
 
     def pose_to_place(self, item: str, surface: str, pitches, hold_height: float,
-                      max_move: float = STEP_CLOSER) -> tuple[float, float, float] | None:
-        """The nearest stance, at most ``max_move`` away, from which :meth:`free_spot` finds a place for ``item``.
+                      max_move: float = STEP_CLOSER, seen: bool = False) -> tuple[float, float, float] | None:
+        """The nearest stance, at most ``max_move`` away, from which :meth:`free_spot` finds a place for ``item``
+        (with ``seen``, one the camera sees from there: :meth:`spot_seen`).
 
         A grasp may have stepped the base away from where the approach left it (to pick a
         thing up off the floor): the robot is still close to the surface, the hand may no
@@ -276,7 +290,7 @@ class Lab:
         best, best_cost = None, math.inf
         for x, y, z, _ in self._open_spots(item, surface):
             pose = self.pose_to_reach(np.array([x, y, z + hold_height]), pitches, max_move)
-            if pose is None:
+            if pose is None or (seen and not self.spot_seen(item, surface, (x, y, z), pose)):
                 continue
             cost = math.hypot(pose[0] - body.x, pose[1] - body.y) + 0.2 * abs(wrap(pose[2] - body.yaw))
             if cost < best_cost:

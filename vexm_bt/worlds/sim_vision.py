@@ -225,6 +225,25 @@ class VisionChecks:
                 agrees = self._rests_on(atom, obj, prop, pose, perception)
             if agrees:
                 values[atom] = max(values.get(atom, 0.0), obj.prob)
+        for atom in atoms:
+            if atom.predicate == "inside" and len(atom.args) == 2 and atom.args[0] == self.let_go:
+                values[atom] = max(values.get(atom, 0.0), self._let_go_inside(atom.args[1], perception, pose))
+
+    def _let_go_inside(self, container: str, perception, pose) -> float:
+        """p of the item the hand let go of lying in ``container``, by what is seen there: where the arm says the
+        fingers opened over the container's inside, an item seen in that inside is the one let go, whatever the
+        detector calls it (a spanner seen end-on in the toolbox reads as a spray bottle). 0 where the hand
+        opened elsewhere, or nothing item-like is seen in it: a drop that missed leaves it empty."""
+        prop = self.lab.scene.layout.props.get(container)
+        inner = prop.inner() if prop is not None else None
+        opened_at = self.lab.rig.arm.opened_at
+        if perception is None or inner is None or opened_at is None:
+            return 0.0
+        if not inner[0].contains(float(opened_at[0]), float(opened_at[1])):
+            return 0.0
+        return max((obj.prob for name, obj in perception.objects.items()
+                    if name not in LANDMARKS and name not in ("robothand", "hand", "distractor") and obj.geometry.has_points
+                    and share_in_box(obj.geometry.points, pose, *inner) >= 0.5), default=0.0)
 
     def _note_grasp(self) -> None:
         """Which item the fingers closed on, once per closing (see :meth:`_held_values`)."""
