@@ -293,6 +293,12 @@ def test_an_item_seen_in_the_container_the_hand_let_go_over_is_the_one_let_go_wh
         values = {inside: 0.0}
         checks._map_values([inside], seen_as_other, values)
         assert values[inside] == 0.0
+        checks._remember(_perception_with(lab, "spanner", (*_floor_spot_near_robot(lab, 0.7), 0.0)))
+        assert checks.let_go_seen is not None  # the spanner itself seen since, outside the box
+        values = {inside: 0.0}
+        checks._map_values([inside], seen_as_other, values)
+        assert values[inside] == 0.0  # what is read in the box is something else
+        checks.let_go_seen = None
         checks.let_go = "hammer"  # and the rule is about the item let go only
         arm.opened_at = np.array([rect.cx, rect.cy, 0.4])
         values = {inside: 0.0}
@@ -357,6 +363,18 @@ def test_the_arm_that_holds_nothing_makes_its_hand_free_in_view_or_not(lab):
         values = {free: 0.0}
         checks._held_values([free], nothing_in_view, values)
         assert values[free] == 1.0
+        holding = Atom("holding", ("robot", "cup"))
+        checks.in_hand, checks.seen_p["cup"] = (body.tcp(), "cup"), 0.8  # the fingers closed where the cup was seen
+        values = {holding: 0.3}
+        checks._held_values([holding], nothing_in_view, values)
+        assert values[holding] == 0.3  # closed on nothing: no word for the cup
+        body.set_fingers(0.6 * FINGER_CLOSED)
+        checks._held_values([holding], nothing_in_view, values)
+        assert values[holding] == pytest.approx(0.8)  # stopped on something: the cup, as surely as it was seen
+        checks.in_hand = (body.tcp(), None)
+        values = {holding: 0.3}
+        checks._held_values([holding], nothing_in_view, values)
+        assert values[holding] == 0.3  # nothing seen where they closed: the arm cannot say what it holds
     finally:
         body.set_fingers(saved)
 

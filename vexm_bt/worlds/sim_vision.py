@@ -25,7 +25,7 @@ import numpy as np
 
 from vexm_bt.atoms import Atom
 from vexm_bt.robot import place
-from vexm_bt.robot.map_reads import distance_to, rests_on, share_in_box
+from vexm_bt.robot.map_reads import INNER_MARGIN, distance_to, rests_on, share_in_box
 from vexm_bt.robot.xtion import XTION
 from vexm_bt.vision.geometry import CameraPose
 from vexm_bt.vision.grasp import at_hand
@@ -38,7 +38,8 @@ PLACE_OF = ("on", "inside", "holding")  # where an item is: on a surface, in a c
 SEEN = 0.5  # an object's detection probability from which its relations count as seen, in a repair
 MAX_MAPS = 400  # per run: a long run with many failures still writes a bounded folder
 AIM_TOLERANCE = 0.05  # rad: a head this close to the focus already looks at it
-GRASP_REACH = 0.15  # m: an item last seen this close to where the fingers closed is the one they took
+GRASP_REACH = 0.25  # m: an item last seen this close to where the fingers closed is the one they took (a tall
+# one's points centre well below a grasp at its top; a spray bottle's lay 0.2 m from it)
 DEPTH_RANGE = (XTION.min_depth, XTION.max_depth)  # m: what the depth sensor reads; nearer or further reads nothing
 PERSON_TALLEST = 2.0  # m: a person filling the image's height is within PERSON_TALLEST * fy / height of the camera
 PERSON_HAND = 0.07  # m: the width of a hand, so that a hand's box this wide at the sensor's far limit is none
@@ -58,6 +59,7 @@ class VisionChecks:
         self.seen_p: dict[str, float] = {}  # item -> its detection probability there
         self.in_hand: tuple[np.ndarray, str | None] | None = None  # where the hand closed, the item seen there
         self.let_go: str | None = None  # the item the hand held when the fingers last opened
+        self.let_go_seen: np.ndarray | None = None  # where the stream saw it since (world point), None: not seen
         self.acting_on: tuple[str, ...] = ()  # the arguments of the step acting now
         # the robot's map of the lab: the fixed landmarks' footprints (the person moves: pixels find them)
         self.footprints = {n: prop.rect for n, prop in lab.scene.layout.props.items() if n not in ("person", "floor")}
@@ -113,6 +115,8 @@ class VisionChecks:
             if name not in LANDMARKS and name not in ("robothand", "hand") and obj.prob >= 0.5 and obj.geometry.has_points:
                 self.seen[name] = body.to_world(np.median(obj.geometry.points, axis=0))
                 self.seen_p[name] = obj.prob
+                if name == self.let_go:
+                    self.let_go_seen = self.seen[name]
 
     def _look_point(self, focus: str, atoms: Sequence[Atom]) -> np.ndarray | None:
         body = self.lab.scene.robot
@@ -233,13 +237,18 @@ class VisionChecks:
         """p of the item the hand let go of lying in ``container``, by what is seen there: where the arm says the
         fingers opened over the container's inside, an item seen in that inside is the one let go, whatever the
         detector calls it (a spanner seen end-on in the toolbox reads as a spray bottle). 0 where the hand
-        opened elsewhere, or nothing item-like is seen in it: a drop that missed leaves it empty."""
+        opened elsewhere, where nothing item-like is seen in it (a drop that missed leaves it empty), or
+        where the item itself has been seen since, outside it (a drop that missed, and a hammer read in the
+        box the spanner fell beside)."""
         prop = self.lab.scene.layout.props.get(container)
         inner = prop.inner() if prop is not None else None
         opened_at = self.lab.rig.arm.opened_at
         if perception is None or inner is None or opened_at is None:
             return 0.0
         if not inner[0].contains(float(opened_at[0]), float(opened_at[1])):
+            return 0.0
+        seen = self.let_go_seen
+        if seen is not None and not inner[0].contains(float(seen[0]), float(seen[1]), INNER_MARGIN):
             return 0.0
         return max((obj.prob for name, obj in perception.objects.items()
                     if name not in LANDMARKS and name not in ("robothand", "hand", "distractor") and obj.geometry.has_points
@@ -250,7 +259,7 @@ class VisionChecks:
         closed_at = self.lab.rig.arm.closed_at
         if closed_at is None:
             if self.in_hand is not None:
-                self.let_go = self.in_hand[1]
+                self.let_go, self.let_go_seen = self.in_hand[1], None
             self.in_hand = None
         elif self.in_hand is None or self.in_hand[0] is not closed_at:
             self.let_go = None
@@ -269,13 +278,20 @@ class VisionChecks:
         let go of, where the crop shows the person's hand at the gripper holding something
         (relations.given_at_gripper): the detector often misses a small item in the person's fingers.
         Free(robot, robothand) where the arm says its hand holds nothing
-        (ArmState.holds_nothing: open, or closed all the way), whether the hand is in view or not. Only ever
-        raised."""
+        (ArmState.holds_nothing: open, or closed all the way), whether the hand is in view or not; and where it
+        says its fingers stopped on something, Holding(robot, x) for the item seen where they closed, at the
+        probability it was seen with (the crop read a held screwdriver or spray bottle 0.35-0.49 and the
+        repair, believing the hand neither free nor holding, found no plan). Only ever raised."""
         item = self.in_hand[1] if self.in_hand is not None else None
-        if self.lab.rig.arm.state().holds_nothing:  # the arm's word on its own hand, in view or not
+        arm = self.lab.rig.arm.state()
+        if arm.holds_nothing:  # the arm's word on its own hand, in view or not
             for atom in atoms:
                 if atom == Atom("free", ("robot", "robothand")):
                     values[atom] = 1.0
+        elif arm.closure is not None and item is not None:  # closed on something: the item seen where they closed
+            for atom in atoms:
+                if atom == Atom("holding", ("robot", item)):
+                    values[atom] = max(values.get(atom, 0.0), self.seen_p.get(item, 0.0))
         hand = perception.objects.get("robothand") if perception is not None else None
         if hand is None or hand.grasp is None:
             return
