@@ -172,6 +172,11 @@ def test_the_item_the_fingers_closed_on_is_the_one_held_and_then_the_one_handed_
         arm.closed_at = grip.copy()
         checks._note_grasp()
         assert checks.in_hand[1] == "screwdriver"
+        arm.closed_at = None
+        checks._note_grasp()
+        arm.closed_at = grip + 5.0  # and closing where nothing was seen at all: the item it aimed at
+        checks._note_grasp()
+        assert checks.in_hand[1] == "hammer"
     finally:
         arm.closed_at = None
 

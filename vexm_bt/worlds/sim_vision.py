@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from vexm_bt.atoms import Atom
+from vexm_bt.planning.vocabulary import lab as vocabulary
 from vexm_bt.robot import place
 from vexm_bt.robot.map_reads import INNER_MARGIN, distance_to, rests_on, share_in_box
 from vexm_bt.robot.xtion import XTION
@@ -38,6 +39,7 @@ PLACE_OF = ("on", "inside", "holding")  # where an item is: on a surface, in a c
 SEEN = 0.5  # an object's detection probability from which its relations count as seen, in a repair
 MAX_MAPS = 400  # per run: a long run with many failures still writes a bounded folder
 AIM_TOLERANCE = 0.05  # rad: a head this close to the focus already looks at it
+ITEMS = vocabulary().items
 GRASP_REACH = 0.25  # m: an item last seen this close to where the fingers closed is the one they took (a tall
 # one's points centre well below a grasp at its top; a spray bottle's lay 0.2 m from it)
 DEPTH_RANGE = (XTION.min_depth, XTION.max_depth)  # m: what the depth sensor reads; nearer or further reads nothing
@@ -265,15 +267,17 @@ class VisionChecks:
             self.let_go = None
             near = [(name in self.acting_on, self.seen_p[name], name) for name, point in self.seen.items()
                     if float(np.linalg.norm(point - closed_at)) <= GRASP_REACH]
-            self.in_hand = (closed_at, max(near)[2] if near else None)
+            # none seen there (a grasp at a spot the camera had not seen up close): the item the grasp aimed at
+            aimed = next((a for a in self.acting_on if a in ITEMS), None)
+            self.in_hand = (closed_at, max(near)[2] if near else aimed)
 
     def _held_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
         """Holding(robot, x) for the item the hand closed on: whether the hand holds something is its crop's to say
         (grasp.py), which item it is the stream remembers: the item it last saw within GRASP_REACH of the point
         where the arm says its fingers closed (where several were seen there, the one the grasp aimed at, else
         the most probable: the detector may call one screwdriver a spanner too, and a hammer grasped by its
-        handle has its centre as far from the fingers as the screwdriver beside it), kept while they stay
-        closed. The crop alone misnames a held screwdriver as a hammer (their handles alike, the rest hidden by
+        handle has its centre as far from the fingers as the screwdriver beside it; where none was, the item
+        the grasp aimed at), kept while they stay closed. The crop alone misnames a held screwdriver as a hammer (their handles alike, the rest hidden by
         the fingers); a slip still reads as an empty hand. Likewise Holding(person, x) for the item the fingers
         let go of, where the crop shows the person's hand at the gripper holding something
         (relations.given_at_gripper): the detector often misses a small item in the person's fingers.
