@@ -374,8 +374,11 @@ def test_the_arm_that_holds_nothing_makes_its_hand_free_in_view_or_not(lab):
         checks._held_values([holding], nothing_in_view, values)
         assert values[holding] == 0.3  # closed on nothing: no word for the cup
         body.set_fingers(0.6 * FINGER_CLOSED)
-        checks._held_values([holding], nothing_in_view, values)
+        on_table = Atom("on", ("cup", "table"))
+        values[on_table] = values[free] = 0.9
+        checks._held_values([holding, on_table, free], nothing_in_view, values)
         assert values[holding] == pytest.approx(0.8)  # stopped on something: the cup, as surely as it was seen
+        assert values[on_table] == pytest.approx(0.2) == values[free]  # the hand is not free, the cup on nothing
         checks.in_hand = (body.tcp(), None)
         values = {holding: 0.3}
         checks._held_values([holding], nothing_in_view, values)

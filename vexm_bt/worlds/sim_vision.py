@@ -285,7 +285,9 @@ class VisionChecks:
         (ArmState.holds_nothing: open, or closed all the way), whether the hand is in view or not; and where it
         says its fingers stopped on something, Holding(robot, x) for the item seen where they closed, at the
         probability it was seen with (the crop read a held screwdriver or spray bottle 0.35-0.49 and the
-        repair, believing the hand neither free nor holding, found no plan). Only ever raised."""
+        repair, believing the hand neither free nor holding, found no plan), and Free(robot, robothand) and
+        On(x, s) no higher than the rest: the network read a screwdriver held in front of the shelf on it at
+        0.9, and the hand free at 0.87. Otherwise only ever raised."""
         item = self.in_hand[1] if self.in_hand is not None else None
         arm = self.lab.rig.arm.state()
         if arm.holds_nothing:  # the arm's word on its own hand, in view or not
@@ -293,9 +295,13 @@ class VisionChecks:
                 if atom == Atom("free", ("robot", "robothand")):
                     values[atom] = 1.0
         elif arm.closure is not None and item is not None:  # closed on something: the item seen where they closed
+            held = self.seen_p.get(item, 0.0)
             for atom in atoms:
                 if atom == Atom("holding", ("robot", item)):
-                    values[atom] = max(values.get(atom, 0.0), self.seen_p.get(item, 0.0))
+                    values[atom] = max(values.get(atom, 0.0), held)
+                elif atom in values and (atom == Atom("free", ("robot", "robothand")) or
+                                         (atom.predicate == "on" and atom.args[:1] == (item,))):
+                    values[atom] = min(values[atom], 1.0 - held)  # a hand that holds is not free; what it holds rests on nothing
         hand = perception.objects.get("robothand") if perception is not None else None
         if hand is None or hand.grasp is None:
             return
