@@ -15,19 +15,18 @@ from tests.test_lab_tasks import _check_log, _shared_session
 from tests.test_sim_tasks import _run
 from vexm_bt import trees
 
-# Measured with the committed checks (docs/vision.md, "The person and the hands, from depth and the arm"): the
-# bring runs below succeed on all four seeds with faults off; the put-away of seed 3 (the screwdriver from the
-# shelf) fails, and the grasp_slip case misses the person dropping the spray bottle at the hand-over (the crop
-# reads the person's emptied hand at the gripper as holding at 1.0). The cases under the mark say what must work;
-# they are not run while that holds (confirming a known failure costs CI minutes); take the mark off, and they
-# run, once it is fixed.
+# Measured with the committed checks and models (docs/vision.md, "What the committed models reach"): both task
+# classes succeed on all four seeds with faults off; the grasp_slip case misses the person dropping the spray
+# bottle at the hand-over (the crop reads the person's emptied hand at the gripper as holding at 1.0). The case
+# under the mark says what must work; it is not run while that holds (confirming a known failure costs CI
+# minutes); take the mark off, and it runs, once it is fixed.
 KNOWN_MISS = pytest.mark.xfail(run=False, reason="the visual stream does not yet carry every lab task (issue 10)")
 
 SEEDS = 4
 OBJECTS = {"bring_object": ("spraybottle", "screwdriver", "hammer", "cup"), "put_away": ("screwdriver", "hammer", "spanner")}
 
 
-@pytest.mark.parametrize("tree", ["bring_object", pytest.param("put_away", marks=KNOWN_MISS)])
+@pytest.mark.parametrize("tree", ["bring_object", "put_away"])
 def test_both_task_classes_with_vision_checks(tree, tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(trees, "PlanningSession", _shared_session)
     for seed in range(SEEDS):
@@ -88,14 +87,7 @@ def test_each_fault_kind_is_detected_from_pixels(kind, tree, obj, tmp_path, caps
     assert injected >= 1, f"{kind} never fired in 2 seeds at 0.5"
 
 
-# the simulator's fingers now stop at the held item's width (they closed all the way through it before); the
-# hand's crop was trained on the old picture, and on this seed it reads the closed hand at P(empty) 0.52 once:
-# one false alarm, recovered (docs/vision.md). Retraining the crop on task views with the new hand is the fix.
-NEW_HAND = pytest.mark.xfail(run=False, reason="the crop was trained on fingers closed through the item (issue 10)")
-
-
-@pytest.mark.parametrize(("tree", "obj", "seed"), [("put_away", "screwdriver", 0),
-                                                   pytest.param("put_away", "spanner", 2, marks=NEW_HAND)])
+@pytest.mark.parametrize(("tree", "obj", "seed"), [("put_away", "screwdriver", 0), ("put_away", "spanner", 2)])
 def test_the_tasks_that_succeed_with_vision_checks_keep_succeeding(tree, obj, seed, tmp_path, capsys, monkeypatch):
     """A regression guard: the runs that succeed with every check answered from pixels (the place from odometry
     and the map, the hand's crop for what it holds and for the person's hand at a hand-over) must keep
