@@ -308,35 +308,18 @@ def test_failed_post_check_searches_replans_splices_and_retries(session):
 def test_retry_budget_stops_an_endless_failure(session):
     plan = open_toolbox_plan(session)
     world = DoubleWorld(session, noop=lambda name, attempt: True)  # nothing ever happens
-    rt = runtime_for(session, world, retries=2)  # under FRUITLESS_REPAIRS: the budget ends it first
+    rt = runtime_for(session, world, retries=3)
     node = PlanNode(plan)
     setup_tree(node, rt)
 
     statuses = tick_until_done(node)
     assert statuses[-1] is Status.FAILURE
     assert set(statuses[:-1]) == {Status.RUNNING}
-    assert rt.stats["replans"] == 2
-    assert world.started == ["approach(robot, door, toolbox)"] * 3  # the first try and two retries
+    assert rt.stats["replans"] == 3
+    assert world.started == ["approach(robot, door, toolbox)"] * 4  # the first try and three retries
     repairs = [e for e in rt.log.recent if e["event"] == "repair"]
     assert [e["ok"] for e in repairs][-1] is False
-    assert repairs[-1]["reason"] == "retry budget of 2 spent"
-
-
-def test_repairs_that_learn_nothing_stop_before_the_budget(session):
-    """The same failure with nothing new in the belief plans the same attempt again: after FRUITLESS_REPAIRS
-    such repairs in a row the step stops, well inside a budget of 10 (an approach to the floor looped ten times)."""
-    from vexm_bt.bt.behaviours import FRUITLESS_REPAIRS
-
-    plan = open_toolbox_plan(session)
-    world = DoubleWorld(session, noop=lambda name, attempt: True)  # nothing ever happens, nothing new is seen
-    rt = runtime_for(session, world, retries=10)
-    node = PlanNode(plan)
-    setup_tree(node, rt)
-    assert tick_until_done(node)[-1] is Status.FAILURE
-    assert world.started == ["approach(robot, door, toolbox)"] * FRUITLESS_REPAIRS
-    assert rt.stats["replans"] == FRUITLESS_REPAIRS - 1  # the last repair stops instead of replanning
-    last = events(rt, "repair")[-1]
-    assert last["ok"] is False and last["changed"] == [] and "changed nothing the robot believes" in last["reason"]
+    assert repairs[-1]["reason"] == "retry budget of 3 spent"
 
 
 def test_step_that_fails_after_every_successful_recovery_stops_at_the_budget(session):
@@ -351,7 +334,6 @@ def test_step_that_fails_after_every_successful_recovery_stops_at_the_budget(ses
     repair.setup(runtime=rt)
     for attempt in range(3):
         node.repairs = 0  # the repaired plan's first step succeeded
-        node.fruitless = {}  # and each repair learned something (this test is about the budget)
         repair.tick_once()
         assert repair.status is Status.FAILURE and node.pending is not None, attempt  # replanned: the retry goes on
         node.pending = None

@@ -23,7 +23,6 @@ if TYPE_CHECKING:
     from vexm_bt.planning.steps import Step
     from vexm_bt.runtime import Runtime
 
-FRUITLESS_REPAIRS = 3  # repairs of one step in a row that changed nothing the robot believes: a loop, not a retry
 
 class RuntimeBehaviour(py_trees.behaviour.Behaviour):
     """A behaviour that needs the runtime; it fails early in setup without one."""
@@ -230,15 +229,6 @@ class Replan(RuntimeBehaviour):
             return Status.FAILURE
         owner.step_repairs[step] = owner.step_repairs.get(step, 0) + 1
         changed = self._write_perception()
-        # a repair that learned nothing plans the same steps from the same belief: the same attempt again. A
-        # fault can make one such retry worth it; FRUITLESS_REPAIRS in a row is a loop (an approach to an
-        # item on the floor that is not there failed its post-check ten times over)
-        owner.fruitless[step] = 0 if changed else owner.fruitless.get(step, 0) + 1
-        if owner.fruitless[step] >= FRUITLESS_REPAIRS:
-            self.feedback_message = (f"{FRUITLESS_REPAIRS} repairs of {step} in a row changed nothing the robot "
-                                     "believes: the same attempt would fail the same way")
-            rt.log.event("repair", plan=owner.plan_id, step=step, ok=False, reason=self.feedback_message, changed=changed)
-            return Status.FAILURE
         try:
             owner.request_replan(reason=f"{self.phase_word()} of {step} failed")
         except PlanningError as exc:

@@ -97,7 +97,6 @@ class StandaloneOwner:
         self.name = name
         self.repairs = 0
         self.step_repairs: dict[str, int] = {}
-        self.fruitless: dict[str, int] = {}
 
     def step_name(self, index: int) -> str:
         return self.name

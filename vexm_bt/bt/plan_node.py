@@ -36,8 +36,7 @@ class PlanNode(py_trees.composites.Sequence):
     children are replaced by the new plan's subtrees and the node keeps RUNNING: that is
     the retry. ``repairs`` counts repairs in a row; it resets when an action succeeds.
     ``step_repairs`` counts the repairs of each step; it does not reset, so a step that fails
-    again after every successful recovery stops the plan after the same budget. ``fruitless``
-    counts a step's repairs in a row that changed nothing in the belief: the same plan again.
+    again after every successful recovery stops the plan after the same budget.
     """
 
     def __init__(self, plan: ParsedPlan, label: str | None = None):
@@ -47,7 +46,6 @@ class PlanNode(py_trees.composites.Sequence):
         self.runtime: Runtime | None = None
         self.repairs = 0
         self.step_repairs: dict[str, int] = {}  # repairs per step name, never reset while the plan runs
-        self.fruitless: dict[str, int] = {}  # repairs in a row per step that changed nothing in the belief
         self.pending: ParsedPlan | None = None
         self.add_children(self._install(plan))
 
@@ -120,7 +118,6 @@ class PlanNode(py_trees.composites.Sequence):
         if self.status is not Status.RUNNING and self.runtime is not None:
             self.repairs = 0
             self.step_repairs = {}
-            self.fruitless = {}
             if not self._still_valid():
                 try:
                     self.request_replan(reason="the belief changed since compile time")
