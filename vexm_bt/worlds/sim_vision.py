@@ -277,8 +277,8 @@ class VisionChecks:
         where the arm says its fingers closed (where several were seen there, the one the grasp aimed at, else
         the most probable: the detector may call one screwdriver a spanner too, and a hammer grasped by its
         handle has its centre as far from the fingers as the screwdriver beside it; where none was, the item
-        the grasp aimed at), kept while they stay closed. The crop alone misnames a held screwdriver as a hammer (their handles alike, the rest hidden by
-        the fingers); a slip still reads as an empty hand. Likewise Holding(person, x) for the item the fingers
+        the grasp aimed at), kept while they stay closed. The crop alone misnames a held screwdriver as a
+        hammer (their handles alike, the rest hidden by the fingers); a slip still reads as an empty hand. Likewise Holding(person, x) for the item the fingers
         let go of, where the crop shows the person's hand at the gripper holding something
         (relations.given_at_gripper): the detector often misses a small item in the person's fingers.
         Free(robot, robothand) where the arm says its hand holds nothing
@@ -301,7 +301,8 @@ class VisionChecks:
                     values[atom] = max(values.get(atom, 0.0), held)
                 elif atom in values and (atom == Atom("free", ("robot", "robothand")) or
                                          (atom.predicate == "on" and atom.args[:1] == (item,))):
-                    values[atom] = min(values[atom], 1.0 - held)  # a hand that holds is not free; what it holds rests on nothing
+                    # a hand that holds is not free, and what it holds rests on nothing
+                    values[atom] = min(values[atom], 1.0 - held)
         hand = perception.objects.get("robothand") if perception is not None else None
         if hand is None or hand.grasp is None:
             return
