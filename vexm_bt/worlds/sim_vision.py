@@ -253,8 +253,8 @@ class VisionChecks:
         if seen is not None and not inner[0].contains(float(seen[0]), float(seen[1]), INNER_MARGIN):
             return 0.0
         return max((obj.prob for name, obj in perception.objects.items()
-                    if name not in LANDMARKS and name not in ("robothand", "hand", "distractor") and obj.geometry.has_points
-                    and share_in_box(obj.geometry.points, pose, *inner) >= 0.5), default=0.0)
+                    if name in ITEMS and obj.geometry.has_points and share_in_box(obj.geometry.points, pose, *inner) >= 0.5),
+                   default=0.0)
 
     def _note_grasp(self) -> None:
         """Which item the fingers closed on, once per closing (see :meth:`_held_values`)."""
