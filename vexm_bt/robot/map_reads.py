@@ -19,6 +19,8 @@ REST_BELOW = 0.03  # m: the median of a resting item's points lies at most this 
 REST_ABOVE = 0.18  # m, and at most this far above it (half the tallest item, and noise)
 SUPPORT_MARGIN = 0.03  # m around a support's rectangle
 MIN_POINTS = 8  # fewer points say nothing about where the item is
+WALL_CLEAR = 0.015  # m inside a container's walls: their depth noise is not a thing lying inside
+LYING_ABOVE = 0.012  # m above a container's floor: what reads higher is a thing lying there (the flattest item is 2 cm)
 
 
 def world_points(points: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
@@ -56,3 +58,20 @@ def distance_to(points: np.ndarray, pose: tuple[float, float, float], xy: tuple[
         return math.inf
     mx, my, _ = np.median(world_points(points, pose), axis=0)
     return math.hypot(float(mx) - xy[0], float(my) - xy[1])
+
+
+def lying_inside(points: np.ndarray, pose: tuple[float, float, float], rect, z0: float, z1: float,
+                 near: tuple[float, float], reach: float) -> int:
+    """How many of the base-frame ``points`` (a depth image's, at base ``pose``) stand on the floor of the container
+    inside ``rect`` x [z0, z1] within ``reach`` of ``near`` (x, y): clear of its walls, above its floor by LYING_ABOVE
+    and below its rim. A count of something there, whatever it is; the detector may miss it (a hammer at the
+    image's edge in a toolbox)."""
+    if len(points) == 0:
+        return 0
+    w = world_points(points, pose)
+    lx, ly = rect.to_local(w[:, 0], w[:, 1])  # elementwise on arrays
+    inside = (np.abs(lx) <= rect.hx - WALL_CLEAR) & (np.abs(ly) <= rect.hy - WALL_CLEAR)
+    height = (w[:, 2] >= z0 + LYING_ABOVE) & (w[:, 2] <= z1)
+    close = np.hypot(w[:, 0] - near[0], w[:, 1] - near[1]) <= reach
+    return int(np.count_nonzero(inside & height & close))
+

@@ -34,6 +34,7 @@ DEFAULT_SCENE = Path(__file__).resolve().parents[2] / "scenes" / "lab.yaml"
 
 KINDS = {name: kind for kind in LANDMARK_TYPES for name in lab().of_type(kind)} | {"person": "human"}  # prop -> its domain type
 _SIDES = {"-y": (0.0, -1.0), "+y": (0.0, 1.0), "+x": (1.0, 0.0), "-x": (-1.0, 0.0)}
+LID_SAMPLE_STEP = 0.03  # m between the points sampled on a lid's or door's panel
 
 
 @dataclasses.dataclass
@@ -96,6 +97,33 @@ class Prop:
 
     def look_point(self) -> np.ndarray:
         return self.point(*self.spec.look)
+
+    def lid_samples(self, fraction: float, step: float = LID_SAMPLE_STEP) -> tuple[np.ndarray, float]:
+        """World points on the mid-plane of the lid's (or door's) panel when it is ``fraction`` open (0 closed, 1
+        fully), spaced about ``step`` apart, and the panel's half thickness; (empty, 0) for a prop without one.
+        The panel is the moving link's largest box (a handle is smaller)."""
+        if self.spec.joint is None:
+            return np.zeros((0, 3)), 0.0
+        link = self.spec.links[self.spec.joint]
+        panel = max((p for p in link.parts if p.shape == "box"), key=lambda p: sorted(p.size)[1] * sorted(p.size)[2])
+        thin = int(np.argmin(panel.size))
+        wide = [k for k in range(3) if k != thin]
+        grids = [np.linspace(-panel.size[k], panel.size[k], max(2, int(round(2 * panel.size[k] / step)) + 1)) for k in wide]
+        a, b = np.meshgrid(*grids, indexing="ij")
+        local = np.zeros((a.size, 3))
+        local[:, wide[0]], local[:, wide[1]] = a.ravel(), b.ravel()
+        local += np.asarray(panel.pos)  # the panel's parts are unrotated boxes in the link's frame
+        hinged = np.asarray(link.pos) + local @ _rotation(np.asarray(link.axis, float), fraction * self.spec.open_angle).T
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        world = np.stack([self.x + c * hinged[:, 0] - s * hinged[:, 1], self.y + s * hinged[:, 0] + c * hinged[:, 1], hinged[:, 2]], axis=1)
+        return world, float(panel.size[thin])
+
+
+def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """The rotation matrix of ``angle`` about the unit ``axis`` (Rodrigues)."""
+    k = axis / np.linalg.norm(axis)
+    cross = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(angle) * cross + (1 - math.cos(angle)) * cross @ cross
 
 
 @dataclasses.dataclass

@@ -18,7 +18,7 @@ robot's map, its odometry, its arm and what the stream saw).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +26,8 @@ import numpy as np
 from vexm_bt.atoms import Atom
 from vexm_bt.planning.vocabulary import lab as vocabulary
 from vexm_bt.robot import place
-from vexm_bt.robot.map_reads import INNER_MARGIN, distance_to, rests_on, share_in_box
+from vexm_bt.robot.map_reads import INNER_MARGIN, distance_to, lying_inside, rests_on, share_in_box
+from vexm_bt.robot.opening_read import open_probability
 from vexm_bt.robot.xtion import XTION
 from vexm_bt.vision.geometry import CameraPose
 from vexm_bt.vision.grasp import at_hand
@@ -46,6 +47,10 @@ DEPTH_RANGE = (XTION.min_depth, XTION.max_depth)  # m: what the depth sensor rea
 PERSON_TALLEST = 2.0  # m: a person filling the image's height is within PERSON_TALLEST * fy / height of the camera
 PERSON_HAND = 0.07  # m: the width of a hand, so that a hand's box this wide at the sensor's far limit is none
 NO_DEPTH = 0.5  # the share of a box's centre without depth from which the object is nearer than the sensor reads
+DROP_REACH = 0.2  # m from where the fingers opened over a container that what they let go of lands (it tips, it rolls)
+MIN_LYING = 40  # depth pixels of something lying in a container's inside: a spanner at 1.3 m fills some 600
+LYING_P = 0.8  # what that depth says of the item let go lying there: something does, whatever the detector missed
+NEAR_SAMPLES = 16  # points along the stretch of a ray nearer than the sensor reads
 
 
 class VisionChecks:
@@ -68,6 +73,12 @@ class VisionChecks:
         # the map's container insides (world boxes), and its fixed furniture as the search environment's boxes
         self.insides = [inner for p in lab.scene.layout.props.values() if (inner := p.inner()) is not None]
         self._furniture = None  # built at the first search
+        # the map's lids and doors: where the panel lies closed and open (world points) and its half thickness
+        self.panels = {}
+        for n, prop in lab.scene.layout.props.items():
+            closed, half = prop.lid_samples(0.0)
+            if len(closed):
+                self.panels[n] = (closed, prop.lid_samples(1.0)[0], half)
         if stream is not None:  # the arm's joints say where the robot's own hand is (the sim's body is its kinematics)
             body = lab.scene.robot
             stream.own_hand = lambda: body.to_base(body.tcp())
@@ -205,6 +216,21 @@ class VisionChecks:
             if geometric is not None:
                 values[in_front] = geometric
         self._container_values(check, values)
+        self._opening_values(atoms, values)
+
+    def _opening_values(self, atoms: Sequence[Atom], values: dict[Atom, float]) -> None:
+        """Clear(c) of a lid or door in the map from the depth of the latest frame (vexm_bt/robot/opening_read.py),
+        where enough of its panel's two poses is in view; else what the relation network read."""
+        if not self.stream.frames:
+            return
+        depth, camera = self.stream.frames[-1][2], self.stream.pose
+        odo = self.lab.rig.base.odometry()
+        for atom in atoms:
+            if atom.predicate == "clear" and atom.args[0] in self.panels:
+                closed, opened, half = self.panels[atom.args[0]]
+                p = open_probability(opened, closed, half, depth, camera, (odo.x, odo.y, odo.theta), DEPTH_RANGE)
+                if p is not None:
+                    values[atom] = p
 
     def _map_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
         """Inside(item, container) and On(item, surface) where the map has the container's inside or the surface's
@@ -241,7 +267,10 @@ class VisionChecks:
         detector calls it (a spanner seen end-on in the toolbox reads as a spray bottle). 0 where the hand
         opened elsewhere, where nothing item-like is seen in it (a drop that missed leaves it empty), or
         where the item itself has been seen since, outside it (a drop that missed, and a hammer read in the
-        box the spanner fell beside)."""
+        box the spanner fell beside). Where the segmentation kept no pixel of the item, its box's centre says
+        where it is (see :func:`_seen_in`). Where the detector saw nothing there, the depth may: MIN_LYING pixels
+        of something lying on the inside's floor within DROP_REACH of where the fingers opened (a hammer at the
+        image's edge in the toolbox, its box missed) say LYING_P."""
         prop = self.lab.scene.layout.props.get(container)
         inner = prop.inner() if prop is not None else None
         opened_at = self.lab.rig.arm.opened_at
@@ -252,9 +281,16 @@ class VisionChecks:
         seen = self.let_go_seen
         if seen is not None and not inner[0].contains(float(seen[0]), float(seen[1]), INNER_MARGIN):
             return 0.0
-        return max((obj.prob for name, obj in perception.objects.items()
-                    if name in ITEMS and obj.geometry.has_points and share_in_box(obj.geometry.points, pose, *inner) >= 0.5),
-                   default=0.0)
+        seen_in = max((obj.prob for name, obj in perception.objects.items()
+                       if name in ITEMS and _seen_in(perception.pose, obj, pose, inner)), default=0.0)
+        if seen_in > 0.0 or not self.stream.frames:
+            return seen_in
+        rect, z0, z1 = inner
+        depth = self.stream.frames[-1][2]
+        vs, us = np.nonzero(depth > 0)
+        points = self.stream.pose.back_project(us.astype(float), vs.astype(float), depth[vs, us])
+        lying = lying_inside(points, pose, rect, z0, z1, (float(opened_at[0]), float(opened_at[1])), DROP_REACH)
+        return LYING_P if lying >= MIN_LYING else 0.0
 
     def _note_grasp(self) -> None:
         """Which item the fingers closed on, once per closing (see :meth:`_held_values`)."""
@@ -518,7 +554,14 @@ class VisionChecks:
         atoms = candidate_atoms(names, perception.objects)
         out = self.stream.relations.probabilities(atoms, perception)
         self._map_values(atoms, perception, out)
-        out = what_a_repair_may_believe(out, perception.prob)
+        self._opening_values(atoms, out)
+        # the floor is in the map, detected or not (a view of the floor by a door read the floor as the door): an item
+        # seen lying on it is on it, by its points alone (after a slip, no place for the item found: no plan)
+        on_floor = [Atom("on", (n, "floor")) for n in names if n in ITEMS and Atom("on", (n, "floor")) not in out]
+        read: dict[Atom, float] = {}
+        self._map_values(on_floor, perception, read)
+        out.update(read)
+        out = what_a_repair_may_believe(out, perception.prob, mapped=read)
         # where the robot stands is known in view or not: its place relative to every mapped landmark named, and
         # to all of them and the floor when the robot itself is asked about (a repair then believes "on the floor"
         # where it is close to nothing, as the ground truth says, and can plan an approach from there)
@@ -528,7 +571,7 @@ class VisionChecks:
         return out
 
 
-def what_a_repair_may_believe(values: dict[Atom, float], prob) -> dict[Atom, float]:
+def what_a_repair_may_believe(values: dict[Atom, float], prob, mapped: Collection[Atom] = ()) -> dict[Atom, float]:
     """The atoms a repair may write into the belief, of what the stream perceived (``prob(name)``: an object's
     detection probability). Two kinds are left out, so the belief keeps what it said of them:
 
@@ -537,8 +580,10 @@ def what_a_repair_may_believe(values: dict[Atom, float], prob) -> dict[Atom, flo
       and no plan could look for it there); Found says it either way;
     * the place of an item in view that the stream cannot tell (no On, Inside or Holding of it reaches SEEN):
       not seeing where it rests is no evidence that it left (a small item on a far shelf).
+
+    The atoms in ``mapped`` were read from the item's points against the map alone, its landmark detected or not.
     """
-    out = {a: p for a, p in values.items() if a.predicate == "found" or all(prob(x) >= SEEN for x in a.args)}
+    out = {a: p for a, p in values.items() if a.predicate == "found" or a in mapped or all(prob(x) >= SEEN for x in a.args)}
 
     def item_of(atom: Atom) -> str:
         return atom.args[-1] if atom.predicate == "holding" else atom.args[0]
@@ -552,6 +597,23 @@ def what_a_repair_may_believe(values: dict[Atom, float], prob) -> dict[Atom, flo
             for a in atoms:
                 del out[a]
     return out
+
+
+def _seen_in(camera: CameraPose, obj, pose, inner) -> bool:
+    """Whether a perceived object lies in the world box ``inner`` (the base at ``pose``): half its segmented points
+    do; where the segmentation kept none (a thin spanner lying on the toolbox's red floor: its colour model found
+    no pixel of it, and the detector saw it at 0.84), the point at its box's centre at the depth read there; where
+    that reads no depth either (nearer than the sensor reads), some point of the ray through the box's centre
+    nearer than the sensor's least range."""
+    if obj.geometry.has_points:
+        return share_in_box(obj.geometry.points, pose, *inner) >= 0.5
+    depth, holes = obj.centre_depth
+    if depth > 0:
+        return share_in_box(_box_centre_at(camera, obj.box, depth)[None, :], pose, *inner) > 0.0
+    if holes < NO_DEPTH:
+        return False
+    ray = np.stack([_box_centre_at(camera, obj.box, d) for d in np.linspace(0.1, DEPTH_RANGE[0], NEAR_SAMPLES)])
+    return share_in_box(ray, pose, *inner) > 0.0
 
 
 def _box_centre_at(pose: CameraPose, box, depth: float) -> np.ndarray:
