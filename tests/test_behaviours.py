@@ -405,7 +405,7 @@ def test_a_tree_builds_and_prints_with_no_world():
     assert "supply grasp(robot, robothand, cup, shelf)" in text
     assert "execute hand-over(robot, robothand, cup, person, hand)" in text
     assert "H holds" in text and "K holds" in text and "goal holds" in text
-    assert "pre (free robot robothand) (closeto robot shelf) (found robot cup)" in text
+    assert "pre (free robot robothand) (closeto robot shelf) (infront robot shelf)" in text
 
 
 def test_setup_without_runtime_fails_early(session):

@@ -203,7 +203,10 @@ def test_the_person_close_by_their_feet_on_the_floor_and_a_filled_container_is_n
     assert values[close] == pytest.approx(0.9)
     values = {close: 0.45}
     checks._person_values([close], with_person(float(far_v)), values)
-    assert values[close] == 0.45  # feet beyond reach: the network's reading stays
+    assert values[close] == 0.0  # feet beyond reach: depth places the person there, whatever the network read
+    values = {close: 0.45}
+    checks._person_values([close], Perception({}, pose, (320, 240)), values)
+    assert values[close] == 0.45  # the person not placed by depth: the network's reading stays
     # near the person the floor is not close (the truth's rule counts the person as a landmark)
     assert checks._person_close(with_person(float(near_v))) == pytest.approx(0.9)
     assert checks._person_close(with_person(float(far_v))) == 0.0

@@ -115,8 +115,9 @@ def test_grasp_step_has_exactly_its_H_and_K(bring_plans):
     assert grasp.name == "grasp(robot, robothand, cup, shelf)"
     assert grasp.kind is ActionKind.SUPPLY
     assert grasp.primal == "cup"
-    assert set(grasp.pre) == set(lits("(free robot robothand)", "(closeto robot shelf)", "(found robot cup)", "(on cup shelf)"))
-    assert len(grasp.pre) == 4
+    assert set(grasp.pre) == set(lits("(free robot robothand)", "(closeto robot shelf)", "(infront robot shelf)",
+                                      "(found robot cup)", "(on cup shelf)"))
+    assert len(grasp.pre) == 5
     assert set(grasp.post) == set(lits("(holding robot cup)", "(not (free robot robothand))", "(not (on cup shelf))"))
     assert len(grasp.post) == 3
     # bookkeeping: whose hand is whose is read from the belief, never looked at

@@ -19,6 +19,7 @@ REST_BELOW = 0.03  # m: the median of a resting item's points lies at most this 
 REST_ABOVE = 0.18  # m, and at most this far above it (half the tallest item, and noise)
 SUPPORT_MARGIN = 0.03  # m around a support's rectangle
 MIN_POINTS = 8  # fewer points say nothing about where the item is
+RESTING_QUANTILE = 25  # the percentile of an item's points' heights that tells what it rests on
 WALL_CLEAR = 0.015  # m inside a container's walls: their depth noise is not a thing lying inside
 LYING_ABOVE = 0.012  # m above a container's floor: what reads higher is a thing lying there (the flattest item is 2 cm)
 
@@ -44,10 +45,14 @@ def share_in_box(points: np.ndarray, pose: tuple[float, float, float], rect, z0:
 
 def rests_on(points: np.ndarray, pose: tuple[float, float, float], supports) -> bool:
     """Whether the item these points are of rests on one of ``supports`` (each a ``rect`` and a height ``z``): the
-    points' median lies over the rectangle, between a little below the height and half an item above it."""
+    points' median lies over the rectangle, and their lower quartile's height between a little below the support's
+    and half an item above it (not the median's: a spray bottle standing on the floor, its box cut off by the image's
+    bottom edge, showed its top half only, its median 0.19 m up)."""
     if len(points) < MIN_POINTS:
         return False
-    mx, my, mz = np.median(world_points(points, pose), axis=0)
+    w = world_points(points, pose)
+    mx, my, _ = np.median(w, axis=0)
+    mz = np.percentile(w[:, 2], RESTING_QUANTILE)
     return any(sup.rect.contains(float(mx), float(my), SUPPORT_MARGIN) and sup.z - REST_BELOW <= mz <= sup.z + REST_ABOVE
                for sup in supports)
 

@@ -36,6 +36,7 @@ from vexm_bt.vision.relations import candidate_atoms, given_at_gripper
 from vexm_bt.vision.stream import Channel, VisualStream, same_pose
 from vexm_bt.worlds.check_focus import LANDMARKS, focus_of, support_of
 
+NEAR_PERSON = Atom("closeto", ("robot", "person"))
 PLACE_OF = ("on", "inside", "holding")  # where an item is: on a surface, in a container, in a hand
 SEEN = 0.5  # an object's detection probability from which its relations count as seen, in a repair
 MAX_MAPS = 400  # per run: a long run with many failures still writes a bounded folder
@@ -153,10 +154,12 @@ class VisionChecks:
     def _aim(self, focus: str, atoms: Sequence[Atom]) -> bool:
         """Point the head at ``focus`` (see :meth:`_look_point`); False when the robot does not know where that
         is or the head already points there."""
-        body = self.lab.scene.robot
         point = self._look_point(focus, atoms)
-        if point is None:
-            return False
+        return point is not None and self._turn_to(point)
+
+    def _turn_to(self, point: np.ndarray) -> bool:
+        """Point the head at a world point, within its limits; False where it already points there."""
+        body = self.lab.scene.robot
         lim = self.lab.rig.head.limits
         pan, tilt = body.head_angles_to(point)
         pan, tilt = float(np.clip(pan, lim.pan_min, lim.pan_max)), float(np.clip(tilt, lim.tilt_min, lim.tilt_max))
@@ -197,11 +200,32 @@ class VisionChecks:
                     self._read_beyond_the_stream(group, group, atoms, channel.perception, values)
                     if any(a.predicate == "found" and values.get(a, 0.0) >= 0.5 for a in group):
                         back_to = body.head()  # the action that follows works on the item where it was found
+            self._look_below_the_hand_over(atoms, expected, values)
         finally:
             if max(abs(a - b) for a, b in zip(body.head(), back_to)) > 1e-6:
                 self._move_head(*back_to)
         self.last = Channel(tuple(atoms), first.F, values, first.perception, first.timings_ms)
         return self.last
+
+    def _look_below_the_hand_over(self, atoms: Sequence[Atom], expected: Sequence[bool] | None,
+                                  values: dict[Atom, float]) -> None:
+        """Holding(person, x), for the item the fingers let go of, no higher than 1 - p(x seen lying on the floor
+        below where they opened). The crop at the gripper read the person's hand holding at 1.0 after the spray
+        bottle had slipped from it, and nothing else sees the hand then; a dropped item lies below."""
+        opened_at = self.lab.rig.arm.opened_at
+        held = [a for k, a in enumerate(atoms) if a.predicate == "holding" and a.args == ("person", self.let_go)
+                and (expected is None or expected[k]) and values.get(a, 0.0) >= 0.5]
+        if not held or opened_at is None:
+            return
+        self._turn_to(np.array([opened_at[0], opened_at[1], 0.0]))
+        on_floor = Atom("on", (self.let_go, "floor"))
+        self._fill()
+        channel = self.stream.open_channel([on_floor])
+        self._remember(channel.perception)
+        read: dict[Atom, float] = {}
+        self._map_values([on_floor], channel.perception, read)
+        for atom in held:
+            values[atom] = min(values[atom], 1.0 - read.get(on_floor, 0.0))
 
     def _read_beyond_the_stream(self, atoms: Sequence[Atom], wanted: Sequence[Atom], check: Sequence[Atom], perception,
                                 values: dict[Atom, float]) -> None:
@@ -218,12 +242,19 @@ class VisionChecks:
         self._container_values(check, values)
         self._opening_values(atoms, values)
 
+    def _latest_depth(self):
+        """The depth image of the stream's latest frame and the camera pose it was taken from (None: no frame)."""
+        if self.stream is None or not self.stream.frames:
+            return None
+        return self.stream.frames[-1][2], self.stream.pose
+
     def _opening_values(self, atoms: Sequence[Atom], values: dict[Atom, float]) -> None:
         """Clear(c) of a lid or door in the map from the depth of the latest frame (vexm_bt/robot/opening_read.py),
         where enough of its panel's two poses is in view; else what the relation network read."""
-        if not self.stream.frames:
+        latest = self._latest_depth()
+        if latest is None:
             return
-        depth, camera = self.stream.frames[-1][2], self.stream.pose
+        depth, camera = latest
         odo = self.lab.rig.base.odometry()
         for atom in atoms:
             if atom.predicate == "clear" and atom.args[0] in self.panels:
@@ -283,12 +314,13 @@ class VisionChecks:
             return 0.0
         seen_in = max((obj.prob for name, obj in perception.objects.items()
                        if name in ITEMS and _seen_in(perception.pose, obj, pose, inner)), default=0.0)
-        if seen_in > 0.0 or not self.stream.frames:
+        latest = self._latest_depth()
+        if seen_in > 0.0 or latest is None:
             return seen_in
         rect, z0, z1 = inner
-        depth = self.stream.frames[-1][2]
+        depth, camera = latest
         vs, us = np.nonzero(depth > 0)
-        points = self.stream.pose.back_project(us.astype(float), vs.astype(float), depth[vs, us])
+        points = camera.back_project(us.astype(float), vs.astype(float), depth[vs, us])
         lying = lying_inside(points, pose, rect, z0, z1, (float(opened_at[0]), float(opened_at[1])), DROP_REACH)
         return LYING_P if lying >= MIN_LYING else 0.0
 
@@ -423,13 +455,21 @@ class VisionChecks:
         return hand.prob if float(np.linalg.norm(point - np.asarray(tcp))) <= place.HANDS_CLOSE else 0.0
 
     def _person_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
-        """CloseTo(robot, person) raised by :meth:`_person_close` and CloseTo(robothand, hand) by
-        :meth:`_hands_close` (only for the atoms given: those expected)."""
-        raise_by = {Atom("closeto", ("robot", "person")): self._person_close,
-                    Atom("closeto", ("robothand", "hand")): self._hands_close}
+        """CloseTo(robot, person) by :meth:`_near_person` and CloseTo(robothand, hand) raised by :meth:`_hands_close`
+        (only for the atoms given: those expected)."""
+        hands = Atom("closeto", ("robothand", "hand"))
         for atom in atoms:
-            if atom in raise_by:
-                values[atom] = max(values.get(atom, 0.0), raise_by[atom](perception))
+            if atom == NEAR_PERSON:
+                values[atom] = self._near_person(perception, values.get(atom, 0.0))
+            elif atom == hands:
+                values[atom] = max(values.get(atom, 0.0), self._hands_close(perception))
+
+    @classmethod
+    def _near_person(cls, perception, network: float) -> float:
+        """CloseTo(robot, person): where depth places the person (:meth:`_person_points`), :meth:`_person_close`
+        says it; else the relation network's reading. The network read a person 2 m away close at 0.58 after
+        they had walked off, and the raise-arm planned from there met no hand, ten times over."""
+        return cls._person_close(perception) if cls._person_points(perception)[1] else network
 
     @staticmethod
     def _container_values(atoms: Sequence[Atom], values: dict[Atom, float]) -> None:
@@ -555,6 +595,8 @@ class VisionChecks:
         out = self.stream.relations.probabilities(atoms, perception)
         self._map_values(atoms, perception, out)
         self._opening_values(atoms, out)
+        if NEAR_PERSON in out:
+            out[NEAR_PERSON] = self._near_person(perception, out[NEAR_PERSON])
         # the floor is in the map, detected or not (a view of the floor by a door read the floor as the door): an item
         # seen lying on it is on it, by its points alone (after a slip, no place for the item found: no plan)
         on_floor = [Atom("on", (n, "floor")) for n in names if n in ITEMS and Atom("on", (n, "floor")) not in out]

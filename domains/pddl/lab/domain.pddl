@@ -73,7 +73,7 @@
   ;; ---- supply actions: they change the world, and they can fail ----
   (:action grasp
     :parameters (?r - mobile ?h - effector ?x - item ?s - surface)
-    :precondition (and (hashand ?r ?h) (free ?r ?h) (closeto ?r ?s) (found ?r ?x) (on ?x ?s))
+    :precondition (and (hashand ?r ?h) (free ?r ?h) (closeto ?r ?s) (infront ?r ?s) (found ?r ?x) (on ?x ?s))
     :effect (and (holding ?r ?x) (not (free ?r ?h)) (not (on ?x ?s))))
 
   (:action lift

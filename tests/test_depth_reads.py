@@ -1,0 +1,174 @@
+"""The checks' depth reads against the map, on frames rendered in the lab: a lid open or closed
+(vexm_bt/robot/opening_read.py), something lying in a container's inside (map_reads.lying_inside), the item let go
+seen in the inside by its box's centre where its segmentation kept no pixel, and an item seen lying on the floor put
+on it by a repair whether the floor was detected or not (vexm_bt/worlds/sim_vision.py)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from vexm_bt.atoms import Atom  # noqa: E402
+from vexm_bt.robot.map_reads import lying_inside  # noqa: E402
+from vexm_bt.robot.opening_read import open_probability  # noqa: E402
+from vexm_bt.vision.geometry import ObjectGeometry  # noqa: E402
+from vexm_bt.vision.perception import PerceivedObject, Perception  # noqa: E402
+from vexm_bt.vision.segment import Segment  # noqa: E402
+from vexm_bt.worlds.sim import SimConfig, SimWorld  # noqa: E402
+from vexm_bt.worlds.sim_vision import DEPTH_RANGE, ITEMS, VisionChecks, _seen_in  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def world():
+    world = SimWorld(SimConfig(seed=3, checks="oracle", search="scan"))
+    yield world
+    world.close()
+
+
+def _stand_and_look(lab, prop_name: str, back: float = 0.0) -> None:
+    """The robot at the prop's approach pose (``back`` metres behind it), the head on the prop's look point."""
+    x, y, yaw = lab.scene.layout.props[prop_name].approach_pose()
+    robot = lab.scene.robot
+    robot.set_pose(x - back * math.cos(yaw), y - back * math.sin(yaw), yaw)
+    lim = lab.rig.head.limits
+    pan, tilt = robot.head_angles_to(lab.scene.layout.props[prop_name].look_point())
+    robot.set_head(float(np.clip(pan, lim.pan_min, lim.pan_max)), float(np.clip(tilt, lim.tilt_min, lim.tilt_max)))
+
+
+def _frame(lab):
+    shot = lab.rig.camera.read()
+    odo = lab.rig.base.odometry()
+    return shot.depth, VisionChecks(lab, stream=None)._pose(), (odo.x, odo.y, odo.theta)
+
+
+@pytest.mark.parametrize("prop_name, back", [("toolbox", 0.0), ("toolbox", 0.3), ("door", 0.0)])
+def test_the_depth_tells_an_open_lid_or_door_from_a_closed_one(world, prop_name, back):
+    lab = world.lab
+    prop = lab.scene.layout.props[prop_name]
+    closed, half = prop.lid_samples(0.0)
+    opened, _ = prop.lid_samples(1.0)
+    _stand_and_look(lab, prop_name, back)
+    was = lab.scene.opening(prop_name)
+    try:
+        readings = {}
+        for fraction in (0.0, 1.0):
+            lab.scene.set_opening(prop_name, fraction)
+            readings[fraction] = open_probability(opened, closed, half, *_frame(lab), DEPTH_RANGE)
+    finally:
+        lab.scene.set_opening(prop_name, was)
+    assert readings[0.0] is not None and readings[0.0] < 0.2, readings
+    assert readings[1.0] is not None and readings[1.0] > 0.8, readings
+
+
+def test_a_panel_out_of_view_says_nothing(world):
+    lab = world.lab
+    prop = lab.scene.layout.props["toolbox"]
+    closed, half = prop.lid_samples(0.0)
+    opened, _ = prop.lid_samples(1.0)
+    _stand_and_look(lab, "toolbox")
+    lab.scene.robot.set_head(lab.rig.head.limits.pan_max, 0.0)  # turned away
+    assert open_probability(opened, closed, half, *_frame(lab), DEPTH_RANGE) is None
+
+
+def test_the_lid_samples_follow_the_hinge():
+    from vexm_bt.sim.scene import build_scene
+
+    scene = build_scene(5)
+    prop = scene.layout.props["toolbox"]
+    for fraction in (0.0, 0.5, 1.0):
+        scene.set_opening("toolbox", fraction)
+        state = scene.pb.getLinkState(prop.body, prop.spec.joint)
+        rot = np.array(scene.pb.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        link = prop.spec.links[prop.spec.joint]
+        centre = np.array(state[4]) + rot @ np.array(link.parts[0].pos)  # the lid's panel, where pybullet has it
+        samples, half = prop.lid_samples(fraction)
+        assert np.allclose(samples.mean(axis=0), centre, atol=1e-3) and half == pytest.approx(0.01)
+    assert prop.lid_samples(0.0)[0][:, 2].max() < prop.spec.height + 0.02 < prop.lid_samples(1.0)[0][:, 2].max()
+    assert len(scene.layout.props["table"].lid_samples(0.0)[0]) == 0
+
+
+def _inside_points(lab):
+    depth, camera, pose = _frame(lab)
+    vs, us = np.nonzero(depth > 0)
+    return camera.back_project(us.astype(float), vs.astype(float), depth[vs, us]), pose
+
+
+def test_something_lying_in_the_toolbox_shows_in_the_depth_and_its_empty_floor_does_not(world):
+    lab = world.lab
+    scene = lab.scene
+    rect, z0, z1 = scene.layout.props["toolbox"].inner()
+    _stand_and_look(lab, "toolbox")
+    was = scene.opening("toolbox")
+    item = next(iter(scene.items))
+    body = scene.items[item]
+    start = scene.pb.getBasePositionAndOrientation(body)
+    try:
+        scene.set_opening("toolbox", 1.0)
+        points, pose = _inside_points(lab)
+        assert lying_inside(points, pose, rect, z0, z1, (rect.cx, rect.cy), 0.3) == 0
+        scene.pb.resetBasePositionAndOrientation(body, (rect.cx, rect.cy, z0 + 0.05), (0, 0, 0, 1))
+        for _ in range(120):
+            scene.pb.stepSimulation()
+        points, pose = _inside_points(lab)
+        assert lying_inside(points, pose, rect, z0, z1, (rect.cx, rect.cy), 0.3) >= 40
+        far = (rect.cx + 2.0, rect.cy)
+        assert lying_inside(points, pose, rect, z0, z1, far, 0.3) == 0  # not where the fingers opened
+    finally:
+        scene.pb.resetBasePositionAndOrientation(body, *start)
+        scene.set_opening("toolbox", was)
+
+
+def _object(name: str, box, points: np.ndarray, centre_depth):
+    seg = Segment(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(0, int), np.zeros(0, int), np.zeros(0))
+    return PerceivedObject(name, 0.84, box, seg, ObjectGeometry(box, points, 0.0, 0.0), centre_depth=centre_depth)
+
+
+def test_an_item_without_segmented_pixels_is_placed_by_its_boxs_centre(world):
+    lab = world.lab
+    rect, z0, z1 = lab.scene.layout.props["toolbox"].inner()
+    _stand_and_look(lab, "toolbox")
+    _, camera, pose = _frame(lab)
+    checks = VisionChecks(lab, stream=None)
+    inner = (rect, z0, z1)
+    # the pixel where the centre of the inside's floor is seen, and the depth along the optical axis there
+    centre = np.array([rect.cx, rect.cy, z0 + 0.01])
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    d = centre[:2] - pose[:2]
+    base = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], centre[2]])
+    rel = base - camera.eye
+    depth = float(rel @ camera.forward)
+    u = float(rel @ camera.right * camera.fx / depth + camera.cx)
+    v = float(-(rel @ camera.up) * camera.fy / depth + camera.cy)
+    box = (u - 10.0, v - 4.0, u + 10.0, v + 4.0)
+    none = np.zeros((0, 3))
+    assert _seen_in(camera, _object("spanner", box, none, (depth, 0.0)), pose, inner)
+    assert not _seen_in(camera, _object("spanner", box, none, (depth + 0.6, 0.0)), pose, inner)  # beyond it: the floor
+    assert not _seen_in(camera, _object("spanner", box, none, (0.0, 0.2)), pose, inner)  # no depth, yet no hole either
+    assert checks.insides  # the map has the inside the rule reads
+
+
+def test_a_repair_puts_an_item_seen_lying_on_the_floor_there_though_the_floor_was_not_detected(world):
+    lab = world.lab
+    checks = VisionChecks(lab, stream=None)
+    odo = lab.rig.base.odometry()
+    x, y = odo.x + 0.8 * math.cos(odo.theta), odo.y + 0.8 * math.sin(odo.theta)
+    c, s = math.cos(odo.theta), math.sin(odo.theta)
+    rng = np.random.default_rng(0)
+    world_pts = np.column_stack([x + rng.normal(0, 0.02, 40), y + rng.normal(0, 0.02, 40), rng.uniform(0.0, 0.05, 40)])
+    dx, dy = world_pts[:, 0] - odo.x, world_pts[:, 1] - odo.y
+    base = np.column_stack([c * dx + s * dy, -s * dx + c * dy, world_pts[:, 2]])
+    item = sorted(ITEMS)[0]
+    perception = Perception({item: _object(item, (150.0, 160.0, 180.0, 190.0), base, (1.0, 0.0))},
+                            checks._pose(), (320, 240))
+    on_floor = Atom("on", (item, "floor"))
+    read: dict[Atom, float] = {}
+    checks._map_values([on_floor], perception, read)
+    assert read == {on_floor: pytest.approx(0.84)}
+    from vexm_bt.worlds.sim_vision import what_a_repair_may_believe
+
+    assert what_a_repair_may_believe(dict(read), perception.prob) == {}  # the floor unseen: not by the seen-objects rule
+    assert what_a_repair_may_believe(dict(read), perception.prob, mapped=read) == read
