@@ -147,7 +147,7 @@ def test_an_item_without_segmented_pixels_is_placed_by_its_boxs_centre(world):
     none = np.zeros((0, 3))
     assert _seen_in(camera, _object("spanner", box, none, (depth, 0.0)), pose, inner)
     assert not _seen_in(camera, _object("spanner", box, none, (depth + 0.6, 0.0)), pose, inner)  # beyond it: the floor
-    assert not _seen_in(camera, _object("spanner", box, none, (0.0, 0.2)), pose, inner)  # no depth, yet no hole either
+    assert not _seen_in(camera, _object("spanner", box, none, (0.0, 1.0)), pose, inner)  # no depth read: nowhere
     assert checks.insides  # the map has the inside the rule reads
 
 

@@ -98,6 +98,12 @@ class Check(RuntimeBehaviour):
             "holds": ok,
             "sense_s": round(sense_s, 5),  # time the world took to answer: the report's time per check
         }
+        truth = getattr(rt.world, "ground_truth", None)
+        if self.phase == "goal" and truth is not None:
+            # where the world knows the truth (the simulator), whether the goal really holds: a goal read as
+            # holding from pixels may not (the report's true success; nothing here acts on it)
+            state = truth()
+            event["truth"] = all((lit.atom in state) == lit.positive for lit in self.literals)
         rt.view.check, rt.view.T_row = event, row
         if ok:
             rt.apply_literals(self.literals)  # what was seen to hold (or not) enters the belief

@@ -120,10 +120,13 @@ def aggregate(records: list[dict[str, Any]]) -> dict[str, Any]:
         return sum(int(s.get(key, 0)) for s in summaries)
 
     successes = sum(bool(s["success"]) for s in summaries)
+    told = [s["true_success"] for s in summaries if s.get("true_success") is not None]  # episodes whose world told truth
     return {
         "episodes": n,
         "successes": successes,
         "success_rate": round(successes / n, 4) if n else None,
+        # successes whose goals held in the ground truth too (the simulator's; None where no episode's world told it)
+        "true_successes": sum(told) if told else None,
         "faults_armed": sum(len(r.get("faults", [])) for r in records),
         "faults_injected": total("faults_injected"),
         "faults_detected": total("faults_detected"),

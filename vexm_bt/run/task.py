@@ -156,10 +156,27 @@ def log_plans(log, root) -> None:
             )
 
 
+def true_success(success: bool, folder) -> bool | None:
+    """Whether a run that ended in success reached its goals in the ground truth: the last goal check of every plan
+    held there (None where the world told no truth: the symbolic world, a robot)."""
+    from vexm_bt.runlog import read_events
+
+    if not (Path(folder) / "events.jsonl").is_file():
+        return None
+    last: dict[int, bool] = {}
+    for event in read_events(folder):
+        if event.get("event") == "check" and event.get("phase") == "goal" and "truth" in event:
+            last[event["plan"]] = bool(event["truth"])
+    if not last:
+        return None
+    return success and all(last.values())
+
+
 def summarise(result, runtime, loaded, config, folder) -> dict:
     stats, faults = runtime.stats, runtime.tally.faults
     return {
         "success": result.success,
+        "true_success": true_success(result.success, folder) if getattr(runtime.world, "ground_truth", None) else None,
         "status": result.status,
         "actions_executed": stats["actions_executed"],
         "checks": stats["checks"],

@@ -51,7 +51,6 @@ NO_DEPTH = 0.5  # the share of a box's centre without depth from which the objec
 DROP_REACH = 0.2  # m from where the fingers opened over a container that what they let go of lands (it tips, it rolls)
 MIN_LYING = 40  # depth pixels of something lying in a container's inside: a spanner at 1.3 m fills some 600
 LYING_P = 0.8  # what that depth says of the item let go lying there: something does, whatever the detector missed
-NEAR_SAMPLES = 16  # points along the stretch of a ray nearer than the sensor reads
 
 
 class VisionChecks:
@@ -644,18 +643,11 @@ def what_a_repair_may_believe(values: dict[Atom, float], prob, mapped: Collectio
 def _seen_in(camera: CameraPose, obj, pose, inner) -> bool:
     """Whether a perceived object lies in the world box ``inner`` (the base at ``pose``): half its segmented points
     do; where the segmentation kept none (a thin spanner lying on the toolbox's red floor: its colour model found
-    no pixel of it, and the detector saw it at 0.84), the point at its box's centre at the depth read there; where
-    that reads no depth either (nearer than the sensor reads), some point of the ray through the box's centre
-    nearer than the sensor's least range."""
+    no pixel of it, and the detector saw it at 0.84), the point at its box's centre at the depth read there."""
     if obj.geometry.has_points:
         return share_in_box(obj.geometry.points, pose, *inner) >= 0.5
-    depth, holes = obj.centre_depth
-    if depth > 0:
-        return share_in_box(_box_centre_at(camera, obj.box, depth)[None, :], pose, *inner) > 0.0
-    if holes < NO_DEPTH:
-        return False
-    ray = np.stack([_box_centre_at(camera, obj.box, d) for d in np.linspace(0.1, DEPTH_RANGE[0], NEAR_SAMPLES)])
-    return share_in_box(ray, pose, *inner) > 0.0
+    depth = obj.centre_depth[0]
+    return depth > 0 and share_in_box(_box_centre_at(camera, obj.box, depth)[None, :], pose, *inner) > 0.0
 
 
 def _box_centre_at(pose: CameraPose, box, depth: float) -> np.ndarray:
