@@ -41,3 +41,20 @@ def test_the_readme_runs_a_pddl_pair_that_lies_in_the_repository(tmp_path):
         assert all(not Path(p).is_absolute() and ".." not in Path(p).parts for p in paths), paths  # inside the clone
         absolute = [str(ROOT / w) if w in paths else w for w in argv]
         assert main([*absolute, "--rate", "0", "--quiet", "--log", str(tmp_path / "run")]) == EXIT_OK
+
+
+def test_the_quickstarts_main_job_detects_its_fault_from_pixels_and_succeeds(tmp_path, capsys):
+    """The README's first command: the bring task in the lab, checks by vision, its faults detected and recovered,
+    and the goals held in the simulator's truth (not only as read)."""
+    import json
+
+    import pytest
+
+    pytest.importorskip("pybullet")
+    main_job = readme_commands()[0]  # the Quickstart's first command
+    assert main_job[:2] == ["run", "trees/bring_object.yaml"] and "sim" in main_job and "--faults" in main_job
+    code = main([*main_job, "--rate", "0", "--log", str(tmp_path / "run"), "--json"])
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert code == EXIT_OK and summary["success"] and summary["true_success"], summary["status"]
+    assert summary["faults_injected"] >= 1
+    assert summary["faults_detected"] == summary["faults_recovered"] == summary["faults_injected"]
