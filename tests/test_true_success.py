@@ -23,6 +23,7 @@ def test_the_last_goal_check_of_each_plan_decides(tmp_path):
     assert true_success(True, _events(tmp_path / "b", (0, True), (1, False))) is False  # read as held, it was not
     assert true_success(True, _events(tmp_path / "c", (0, False), (0, True), (1, True))) is True  # re-checked later
     assert true_success(False, _events(tmp_path / "d", (0, True))) is False
+    assert true_success(False, _events(tmp_path / "f")) is False  # a failed run, whatever it checked
     assert true_success(True, _events(tmp_path / "e")) is None  # no truth told
     assert true_success(True, tmp_path / "missing") is None
 

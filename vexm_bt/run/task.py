@@ -158,9 +158,11 @@ def log_plans(log, root) -> None:
 
 def true_success(success: bool, folder) -> bool | None:
     """Whether a run that ended in success reached its goals in the ground truth: the last goal check of every plan
-    held there (None where the world told no truth: the symbolic world, a robot)."""
+    held there (False for a run that failed; None where a success's goal checks told no truth)."""
     from vexm_bt.runlog import read_events
 
+    if not success:
+        return False
     if not (Path(folder) / "events.jsonl").is_file():
         return None
     last: dict[int, bool] = {}
@@ -169,7 +171,7 @@ def true_success(success: bool, folder) -> bool | None:
             last[event["plan"]] = bool(event["truth"])
     if not last:
         return None
-    return success and all(last.values())
+    return all(last.values())
 
 
 def summarise(result, runtime, loaded, config, folder) -> dict:
