@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("pybullet")
 
 from vexm_bt.atoms import Atom  # noqa: E402
-from vexm_bt.robot.map_reads import lying_inside  # noqa: E402
+from vexm_bt.robot.map_reads import base_points, lying_inside  # noqa: E402
 from vexm_bt.robot.opening_read import open_probability  # noqa: E402
 from vexm_bt.vision.geometry import ObjectGeometry  # noqa: E402
 from vexm_bt.vision.perception import PerceivedObject, Perception  # noqa: E402
@@ -135,14 +135,8 @@ def test_an_item_without_segmented_pixels_is_placed_by_its_boxs_centre(world):
     checks = VisionChecks(lab, stream=None)
     inner = (rect, z0, z1)
     # the pixel where the centre of the inside's floor is seen, and the depth along the optical axis there
-    centre = np.array([rect.cx, rect.cy, z0 + 0.01])
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    d = centre[:2] - pose[:2]
-    base = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], centre[2]])
-    rel = base - camera.eye
-    depth = float(rel @ camera.forward)
-    u = float(rel @ camera.right * camera.fx / depth + camera.cx)
-    v = float(-(rel @ camera.up) * camera.fy / depth + camera.cy)
+    centre = base_points(np.array([[rect.cx, rect.cy, z0 + 0.01]]), pose)[0]
+    u, v, depth = camera.project(centre)
     box = (u - 10.0, v - 4.0, u + 10.0, v + 4.0)
     none = np.zeros((0, 3))
     assert _seen_in(camera, _object("spanner", box, none, (depth, 0.0)), pose, inner)
@@ -156,11 +150,9 @@ def test_a_repair_puts_an_item_seen_lying_on_the_floor_there_though_the_floor_wa
     checks = VisionChecks(lab, stream=None)
     odo = lab.rig.base.odometry()
     x, y = odo.x + 0.8 * math.cos(odo.theta), odo.y + 0.8 * math.sin(odo.theta)
-    c, s = math.cos(odo.theta), math.sin(odo.theta)
     rng = np.random.default_rng(0)
     world_pts = np.column_stack([x + rng.normal(0, 0.02, 40), y + rng.normal(0, 0.02, 40), rng.uniform(0.0, 0.05, 40)])
-    dx, dy = world_pts[:, 0] - odo.x, world_pts[:, 1] - odo.y
-    base = np.column_stack([c * dx + s * dy, -s * dx + c * dy, world_pts[:, 2]])
+    base = base_points(world_pts, (odo.x, odo.y, odo.theta))
     item = sorted(ITEMS)[0]
     perception = Perception({item: _object(item, (150.0, 160.0, 180.0, 190.0), base, (1.0, 0.0))},
                             checks._pose(), (320, 240))

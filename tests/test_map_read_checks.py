@@ -13,6 +13,7 @@ pytest.importorskip("pybullet")
 from tests.test_vision_units import cup_on_table_perception  # noqa: E402
 from vexm_bt.atoms import Atom  # noqa: E402
 from vexm_bt.robot.body import FINGER_CLOSED  # noqa: E402
+from vexm_bt.robot.map_reads import base_points  # noqa: E402
 from vexm_bt.vision.geometry import CameraPose, ObjectGeometry  # noqa: E402
 from vexm_bt.vision.grasp import CLASSES, CLOSE  # noqa: E402
 from vexm_bt.vision.perception import PerceivedObject, Perception  # noqa: E402
@@ -29,9 +30,7 @@ def lab():
 
 def _base_frame(lab, world_pts: np.ndarray) -> np.ndarray:
     odo = lab.rig.base.odometry()
-    c, s = math.cos(odo.theta), math.sin(odo.theta)
-    dx, dy = world_pts[:, 0] - odo.x, world_pts[:, 1] - odo.y
-    return np.column_stack([c * dx + s * dy, -s * dx + c * dy, world_pts[:, 2]])
+    return base_points(world_pts, (odo.x, odo.y, odo.theta))
 
 
 def _perception_with(lab, name: str, world_centre, prob: float = 0.8, box=(150.0, 150.0, 170.0, 180.0), grasp=None):

@@ -32,6 +32,13 @@ def world_points(points: np.ndarray, pose: tuple[float, float, float]) -> np.nda
     return np.stack([x, y, points[:, 2]], axis=1)
 
 
+def base_points(points: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
+    """World points (N, 3) in the frame of a base at ``pose``: the inverse of :func:`world_points`."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    dx, dy = points[:, 0] - pose[0], points[:, 1] - pose[1]
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, points[:, 2]], axis=1)
+
+
 def share_in_box(points: np.ndarray, pose: tuple[float, float, float], rect, z0: float, z1: float,
                  margin: float = INNER_MARGIN) -> float:
     """The share of points (N, 3) in the base frame at ``pose`` (x, y, yaw in the world) that lie in the world box

@@ -11,32 +11,22 @@ from a stance 0.3 m short of its approach, and the dispose that followed dropped
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
+
+from vexm_bt.robot.map_reads import base_points
 
 DEPTH_TOLERANCE = 0.03  # m beyond the panel's half thickness: the sensor's noise at a metre or two
 MIN_VOTES = 12  # fewer sampled points in view say nothing
 SURE = 0.98  # the most a count of votes says: a panel seen wholly one way still leaves the models their doubt
 
 
-def base_frame(points: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
-    """World points (N, 3) in the frame of a base at ``pose`` (x, y, yaw)."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    dx, dy = points[:, 0] - pose[0], points[:, 1] - pose[1]
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, points[:, 2]], axis=1)
-
-
 def depth_votes(points: np.ndarray, half: float, depth: np.ndarray, camera,
                 depth_range: tuple[float, float]) -> tuple[int, int]:
     """(matching, seen past) of base-frame ``points`` on a panel ``half`` thick, in the axial ``depth`` image seen by
     ``camera`` (a vision.geometry.CameraPose: intrinsics and eye, forward, right, up in the base frame)."""
-    rel = points - camera.eye
-    d = rel @ camera.forward
+    uc, vc, d = camera.project_points(points)
     ahead = d > 1e-6
-    rel, d = rel[ahead], d[ahead]
-    u = np.floor(rel @ camera.right * camera.fx / d + camera.cx).astype(int)
-    v = np.floor(-(rel @ camera.up) * camera.fy / d + camera.cy).astype(int)
+    u, v, d = np.floor(uc[ahead] + 0.5).astype(int), np.floor(vc[ahead] + 0.5).astype(int), d[ahead]  # the pixels hit
     h, w = depth.shape
     keep = (u >= 0) & (u < w) & (v >= 0) & (v < h) & (d >= depth_range[0]) & (d <= depth_range[1])
     measured, expected = depth[v[keep], u[keep]], d[keep]
@@ -50,8 +40,8 @@ def depth_votes(points: np.ndarray, half: float, depth: np.ndarray, camera,
 def open_probability(open_points: np.ndarray, closed_points: np.ndarray, half: float, depth: np.ndarray, camera,
                      base_pose: tuple[float, float, float], depth_range: tuple[float, float]) -> float | None:
     """P(open) from the votes of the panel's open and closed poses (world points), or None with too few in view."""
-    open_match, open_past = depth_votes(base_frame(open_points, base_pose), half, depth, camera, depth_range)
-    closed_match, closed_past = depth_votes(base_frame(closed_points, base_pose), half, depth, camera, depth_range)
+    open_match, open_past = depth_votes(base_points(open_points, base_pose), half, depth, camera, depth_range)
+    closed_match, closed_past = depth_votes(base_points(closed_points, base_pose), half, depth, camera, depth_range)
     for_open, for_closed = open_match + closed_past, closed_match + open_past
     if for_open + for_closed < MIN_VOTES:
         return None

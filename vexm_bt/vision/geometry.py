@@ -45,12 +45,17 @@ class CameraPose:
 
     def project(self, point) -> tuple[float, float, float]:
         """A base-frame point's pixel (u right, v down) and axial depth; the inverse of :meth:`back_project`."""
-        rel = np.asarray(point, dtype=float) - self.eye
-        depth = float(rel @ self.forward)
-        if depth <= 1e-6:
-            return math.nan, math.nan, depth
-        u = self.cx + float(rel @ self.right) * self.fx / depth - 0.5
-        v = self.cy - float(rel @ self.up) * self.fy / depth - 0.5
+        u, v, depth = self.project_points(np.asarray(point, dtype=float)[None, :])
+        return float(u[0]), float(v[0]), float(depth[0])
+
+    def project_points(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`project` of (n, 3) base-frame points: pixels u, v (nan behind the camera) and axial depths."""
+        rel = points - self.eye
+        depth = rel @ self.forward
+        ahead = depth > 1e-6
+        safe = np.where(ahead, depth, 1.0)
+        u = np.where(ahead, self.cx + (rel @ self.right) * self.fx / safe - 0.5, math.nan)
+        v = np.where(ahead, self.cy - (rel @ self.up) * self.fy / safe - 0.5, math.nan)
         return u, v, depth
 
     def on_floor(self, u: float, v: float) -> np.ndarray | None:

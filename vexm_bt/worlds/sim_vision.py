@@ -119,6 +119,13 @@ class VisionChecks:
         same_view = self.stream.pose is not None and same_pose(self.stream.pose, pose)
         self._capture(max(1, self.stream.buffer - (len(self.stream.frames) if same_view else 0)))
 
+    def _read_view(self, atoms: Sequence[Atom]) -> Channel:
+        """A channel of ``atoms`` in the current view, the buffer filled for it; the items seen there are remembered."""
+        self._fill()
+        channel = self.stream.open_channel(atoms)
+        self._remember(channel.perception)
+        return channel
+
     def _remember(self, perception) -> None:
         """Where each item in view is, in the world: the centre of its back-projected points, by the odometry."""
         if perception is None:
@@ -192,9 +199,7 @@ class VisionChecks:
         try:
             for focus, group in groups.items():
                 if self._aim(focus, atoms):
-                    self._fill()
-                    channel = self.stream.open_channel(group)
-                    self._remember(channel.perception)
+                    channel = self._read_view(group)
                     values.update(channel.V)
                     self._read_beyond_the_stream(group, group, atoms, channel.perception, values)
                     if any(a.predicate == "found" and values.get(a, 0.0) >= 0.5 for a in group):
@@ -218,9 +223,7 @@ class VisionChecks:
             return
         self._turn_to(np.array([opened_at[0], opened_at[1], 0.0]))
         on_floor = Atom("on", (self.let_go, "floor"))
-        self._fill()
-        channel = self.stream.open_channel([on_floor])
-        self._remember(channel.perception)
+        channel = self._read_view([on_floor])
         read: dict[Atom, float] = {}
         self._map_values([on_floor], channel.perception, read)
         for atom in held:
@@ -531,9 +534,7 @@ class VisionChecks:
         """p(target | phi) in a fresh view (a search step moved the camera), where the head points: a search step
         looks, it does not turn the head to where the target was last seen (that is the check's re-aim)."""
         atom = Atom("found", ("robot", target))
-        self._fill()
-        self.last = self.stream.open_channel([atom])
-        self._remember(self.last.perception)
+        self.last = self._read_view([atom])
         p = self.last.V.get(atom, 0.0)
         self._write_map(f"search-{target}")
         return p
