@@ -15,13 +15,6 @@ from tests.test_lab_tasks import _check_log, _shared_session
 from tests.test_sim_tasks import _run
 from vexm_bt import trees
 
-# Measured with the committed checks and models (docs/vision.md, "What the committed models reach"): both task
-# classes succeed on all four seeds with faults off; the grasp_slip case misses the person dropping the spray
-# bottle at the hand-over (the crop reads the person's emptied hand at the gripper as holding at 1.0). The case
-# under the mark says what must work; it is not run while that holds (confirming a known failure costs CI
-# minutes); take the mark off, and it runs, once it is fixed.
-KNOWN_MISS = pytest.mark.xfail(run=False, reason="the visual stream does not yet carry every lab task (issue 10)")
-
 SEEDS = 4
 OBJECTS = {"bring_object": ("spraybottle", "screwdriver", "hammer", "cup"), "put_away": ("screwdriver", "hammer", "spanner")}
 
@@ -67,7 +60,7 @@ def _detected_from_its_atoms(folder: Path) -> None:
 
 
 FAULT_CASES = [
-    pytest.param("grasp_slip", "bring_object", "spraybottle", marks=KNOWN_MISS, id="grasp_slip-bring_object-spraybottle"),
+    pytest.param("grasp_slip", "bring_object", "spraybottle", id="grasp_slip-bring_object-spraybottle"),
     pytest.param("base_short", "put_away", "screwdriver", id="base_short-put_away-screwdriver"),
 ]
 

@@ -26,7 +26,7 @@ import numpy as np
 from vexm_bt.atoms import Atom
 from vexm_bt.planning.vocabulary import lab as vocabulary
 from vexm_bt.robot import place
-from vexm_bt.robot.map_reads import INNER_MARGIN, distance_to, lying_inside, rests_on, share_in_box
+from vexm_bt.robot.map_reads import INNER_MARGIN, base_points, distance_to, lying_inside, rests_on, share_in_box
 from vexm_bt.robot.opening_read import open_probability
 from vexm_bt.robot.xtion import XTION
 from vexm_bt.vision.geometry import CameraPose
@@ -47,6 +47,7 @@ GRASP_REACH = 0.25  # m: an item last seen this close to where the fingers close
 DEPTH_RANGE = (XTION.min_depth, XTION.max_depth)  # m: what the depth sensor reads; nearer or further reads nothing
 PERSON_TALLEST = 2.0  # m: a person filling the image's height is within PERSON_TALLEST * fy / height of the camera
 PERSON_HAND = 0.07  # m: the width of a hand, so that a hand's box this wide at the sensor's far limit is none
+ITEM_WIDTH = 0.04  # m: the least width of a held item (a screwdriver's handle), likewise
 NO_DEPTH = 0.5  # the share of a box's centre without depth from which the object is nearer than the sensor reads
 DROP_REACH = 0.2  # m from where the fingers opened over a container that what they let go of lands (it tips, it rolls)
 MIN_LYING = 40  # depth pixels of something lying in a container's inside: a spanner at 1.3 m fills some 600
@@ -350,7 +351,8 @@ class VisionChecks:
         the grasp aimed at), kept while they stay closed. The crop alone misnames a held screwdriver as a
         hammer (their handles alike, the rest hidden by the fingers); a slip still reads as an empty hand. Likewise Holding(person, x) for the item the fingers
         let go of, where the crop shows the person's hand at the gripper holding something
-        (relations.given_at_gripper): the detector often misses a small item in the person's fingers.
+        (relations.given_at_gripper): the detector often misses a small item in the person's fingers; or where the
+        item is seen still where the fingers opened (:meth:`_let_go_still_there`).
         Free(robot, robothand) where the arm says its hand holds nothing
         (ArmState.holds_nothing: open, or closed all the way), whether the hand is in view or not; and where it
         says its fingers stopped on something, Holding(robot, x) for the item seen where they closed, at the
@@ -373,6 +375,10 @@ class VisionChecks:
                                          (atom.predicate == "on" and atom.args[:1] == (item,))):
                     # a hand that holds is not free, and what it holds rests on nothing
                     values[atom] = min(values[atom], 1.0 - held)
+        still_there = self._let_go_still_there(perception, arm)
+        for atom in atoms:
+            if still_there > 0.0 and atom == Atom("holding", ("person", self.let_go)):
+                values[atom] = max(values.get(atom, 0.0), still_there)
         hand = perception.objects.get("robothand") if perception is not None else None
         if hand is None or hand.grasp is None:
             return
@@ -382,6 +388,20 @@ class VisionChecks:
                 values[atom] = max(values.get(atom, 0.0), hand.prob * (1.0 - hand.grasp["empty"]))
             elif atom.predicate == "holding" and atom.args == ("person", self.let_go) and given is not None:
                 values[atom] = max(values.get(atom, 0.0), given)
+
+    def _let_go_still_there(self, perception, arm) -> float:
+        """p(the item the fingers let go of) where it is seen still at the point where they opened, the arm's hand
+        open: it did not fall, so the hand it was given to holds it. After a second hand-over the crop read the
+        person's hand at the gripper empty (hands 0.09) with the spray bottle seen in it at 0.91, too near for the
+        depth sensor; a dropped item lies below (:meth:`_look_below_the_hand_over` reads there)."""
+        opened_at = self.lab.rig.arm.opened_at
+        obj = perception.objects.get(self.let_go) if perception is not None and self.let_go is not None else None
+        if obj is None or opened_at is None or not arm.holds_nothing:
+            return 0.0
+        odo = self.lab.rig.base.odometry()
+        target = base_points(np.asarray(opened_at, dtype=float)[None, :], (odo.x, odo.y, odo.theta))[0]
+        point = _point_towards(perception.pose, obj, target, ITEM_WIDTH)
+        return obj.prob if point is not None and float(np.linalg.norm(point - target)) <= place.HANDS_CLOSE else 0.0
 
     @staticmethod
     def _person_points(perception) -> tuple[float, list[np.ndarray]]:
@@ -442,19 +462,8 @@ class VisionChecks:
         tcp = perception.own_hand if perception is not None else None
         if hand is None or tcp is None:
             return 0.0
-        pose = perception.pose
-        x0, y0, x1, y1 = hand.box
-        depth, holes = hand.centre_depth
-        if depth > 0:
-            point = _box_centre_at(pose, hand.box, depth)
-        elif holes >= NO_DEPTH and min(x1 - x0, y1 - y0) >= PERSON_HAND * pose.fx / DEPTH_RANGE[1]:
-            far = _box_centre_at(pose, hand.box, DEPTH_RANGE[0])  # the ray, from the eye to the least range
-            ray = far - pose.eye
-            t = float(np.clip((np.asarray(tcp) - pose.eye) @ ray / (ray @ ray), 0.0, 1.0))
-            point = pose.eye + t * ray
-        else:
-            return 0.0
-        return hand.prob if float(np.linalg.norm(point - np.asarray(tcp))) <= place.HANDS_CLOSE else 0.0
+        point = _point_towards(perception.pose, hand, np.asarray(tcp, dtype=float), PERSON_HAND)
+        return hand.prob if point is not None and float(np.linalg.norm(point - np.asarray(tcp))) <= place.HANDS_CLOSE else 0.0
 
     def _person_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
         """CloseTo(robot, person) by :meth:`_near_person` and CloseTo(robothand, hand) raised by :meth:`_hands_close`
@@ -649,6 +658,23 @@ def _seen_in(camera: CameraPose, obj, pose, inner) -> bool:
         return share_in_box(obj.geometry.points, pose, *inner) >= 0.5
     depth = obj.centre_depth[0]
     return depth > 0 and share_in_box(_box_centre_at(camera, obj.box, depth)[None, :], pose, *inner) > 0.0
+
+
+def _point_towards(pose: CameraPose, obj, target: np.ndarray, width: float) -> np.ndarray | None:
+    """Where a perceived object is, as seen from ``pose``, for a reading of whether it is at ``target`` (base frame):
+    its box's centre at the depth read there; where that reads no depth and the box is wider than ``width`` metres
+    at the sensor's far limit, the object is nearer than the sensor's least range, and the point nearest ``target``
+    on that stretch of the ray through the box's centre counts. None: nothing to tell."""
+    x0, y0, x1, y1 = obj.box
+    depth, holes = obj.centre_depth
+    if depth > 0:
+        return _box_centre_at(pose, obj.box, depth)
+    if holes < NO_DEPTH or min(x1 - x0, y1 - y0) < width * pose.fx / DEPTH_RANGE[1]:
+        return None
+    far = _box_centre_at(pose, obj.box, DEPTH_RANGE[0])  # the ray, from the eye to the least range
+    ray = far - pose.eye
+    t = float(np.clip((target - pose.eye) @ ray / (ray @ ray), 0.0, 1.0))
+    return pose.eye + t * ray
 
 
 def _box_centre_at(pose: CameraPose, box, depth: float) -> np.ndarray:
