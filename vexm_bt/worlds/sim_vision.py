@@ -379,6 +379,8 @@ class VisionChecks:
         for atom in atoms:
             if still_there > 0.0 and atom == Atom("holding", ("person", self.let_go)):
                 values[atom] = max(values.get(atom, 0.0), still_there)
+            elif still_there > 0.0 and atom == Atom("free", ("person", "hand")) and atom in values:
+                values[atom] = min(values[atom], 1.0 - still_there)  # a hand that holds is not free
         hand = perception.objects.get("robothand") if perception is not None else None
         if hand is None or hand.grasp is None:
             return
