@@ -260,6 +260,29 @@ def test_search_turns_the_head_until_the_target_is_seen():
     assert s.perceived[Atom("on", ("cup", "table"))] == 1.0
 
 
+
+def test_search_folds_an_arm_held_out_before_it_looks():
+    """An arm left out in front (a hand-over, a grasp from the floor) hides the floor where a dropped item lies."""
+    from vexm_bt.robot.body import STOW, to_jaco
+
+    held_out = tuple(j + 0.4 for j in to_jaco(STOW))
+    world, truth = make(atoms=[], arm=FakeArm(joints=held_out))
+    assert not world.robot.arm_stowed()
+    s = world.search("cup", 30)
+    for _ in range(10):
+        if world.robot.arm_stowed():
+            break
+        s.poll()
+        truth.set([])
+    assert world.robot.arm_stowed() and world.rig.devices.arm.commands[0][0] == "joints"
+    assert world.rig.devices.head.moves == [] and s.steps == 0  # folded first; the fold is not a search step
+    truth.set(["(found robot cup)"])
+    for _ in range(20):
+        if s.poll().done:
+            break
+        truth.set(["(found robot cup)"])
+    assert s.status is GoalStatus.SUCCEEDED
+
 def test_initial_state_is_static_facts_and_perception():
     world, _ = make(atoms=["(closeto robot door)", "(on cup table)"])
     init = world.initial_atoms()

@@ -60,6 +60,9 @@ class RobotScan(SearchHandle):
         super().__init__(target, budget)
         self.robot, self.perceive, self.seen, self.stamp = robot, perceive, seen, stamp
         self.script = self._script()
+        # the arm held out (after a grasp, a lift or a hand-over) hides the floor in front of the base, where a
+        # slipped or dropped item lies: fold it first (a later plan lowers a stowed arm again at no cost)
+        self.stowing: GoalHandle | None = robot.stow()()
         self.current: GoalHandle | None = FreshView(stamp)  # look before moving: it may be in view already
         self.looking = True
 
@@ -81,6 +84,15 @@ class RobotScan(SearchHandle):
         return move_head(r.dev.head, pan, tilt)
 
     def _poll(self) -> None:
+        if self.stowing is not None:
+            status = self.stowing.poll()
+            if status is GoalStatus.RUNNING:
+                return
+            if status is not GoalStatus.SUCCEEDED:
+                self.fail(f"search: stowing the arm: {self.stowing.reason}")
+                return
+            self.stowing, self.current = None, FreshView(self.stamp)  # a view after the arm moved
+            return
         status = self.current.poll()
         if status is GoalStatus.RUNNING:
             return
@@ -108,5 +120,6 @@ class RobotScan(SearchHandle):
         self.current, self.looking = FreshView(self.stamp), True
 
     def _cancel(self) -> None:
-        if self.current is not None:
-            self.current.cancel()
+        for goal in (self.stowing, self.current):
+            if goal is not None:
+                goal.cancel()
