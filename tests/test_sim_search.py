@@ -69,3 +69,44 @@ def test_scan_that_starts_in_view_succeeds_at_once():
         assert Atom("found", (R, "table")) in search.perceived
     finally:
         world.close()
+
+
+def test_scan_backs_away_once_to_see_the_floor_the_base_hides():
+    """A cup dropped 0.3 m ahead of the base's centre is below the camera's lowest view; only backing away shows it."""
+    import math
+
+    from vexm_bt.robot.search import BACK_OFF, SWEEP
+    from vexm_bt.worlds.sim_scan import ScanSearch
+
+    class NoBackOff(ScanSearch):
+        def _room_behind(self) -> bool:
+            return False
+
+    world = SimWorld(SimConfig(seed=0, checks="oracle"))
+    try:
+        scene, body = world.scene, world.scene.robot
+        item = "cup"
+        for d in (0.3, 0.32, 0.28):  # a spot ahead where the cup lands on the floor, clear of the base
+            a = body.yaw + math.radians(30)
+            scene.drop(item, body.x + d * math.cos(a), body.y + d * math.sin(a))
+            scene.settle()
+            if world.truth.holds(Atom("on", (item, "floor"))):
+                break
+        start = (body.x, body.y, body.yaw, *body.head())
+        assert world.lab.free_pose(body.x - BACK_OFF * math.cos(body.yaw), body.y - BACK_OFF * math.sin(body.yaw), body.yaw)
+        found = {}
+        for scan in (NoBackOff, ScanSearch):
+            body.set_pose(*start[:3])
+            body.set_head(*start[3:])
+            scene.sync()
+            handle = scan(world.lab, item, len(SWEEP) + 4, lambda names: {})
+            while handle.poll() is GoalStatus.RUNNING:
+                pass
+            found[scan.__name__] = (handle.status, handle.steps, handle.last_action)
+        assert found["NoBackOff"][0] is GoalStatus.FAILED  # the sweep alone never shows it
+        status, steps, _ = found["ScanSearch"]
+        assert status is GoalStatus.SUCCEEDED and len(SWEEP) < steps <= len(SWEEP) + 4, found
+        x, y, yaw = body.x, body.y, body.yaw
+        assert math.dist((x, y), start[:2]) == pytest.approx(BACK_OFF, abs=1e-6) and yaw == pytest.approx(start[2])
+    finally:
+        world.close()
