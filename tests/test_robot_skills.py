@@ -284,24 +284,26 @@ def test_search_folds_an_arm_held_out_before_it_looks():
     assert s.status is GoalStatus.SUCCEEDED
 
 
-# the second sweep faces 120 degrees left of the start: there -y (the room's wall 0.4 m behind), or +y
-@pytest.mark.parametrize(("pose", "backs_off"), [((-1.8, -2.6, math.radians(150)), True), ((-1.8, -2.6, math.radians(-30)), False)])
-def test_search_backs_away_once_after_two_sweeps_where_the_map_leaves_room(pose, backs_off):
-    """The floor within about 0.45 m is hidden by the base: after two sweeps a turn apart the scan backs away by
-    BACK_OFF (move_relative, then the low looks again); where that would put its footprint on the room's wall, it
-    does not."""
+@pytest.mark.parametrize(("pose", "backs_off"), [((-1.8, -2.3, -math.pi / 2), True), ((-1.8, -2.3, math.pi / 2), False)])
+def test_search_backs_away_once_after_the_first_sweep_where_the_map_leaves_room(pose, backs_off):
+    """The floor within about 0.45 m is hidden by the base: after its first sweep the scan backs away by BACK_OFF
+    (move_relative, then the low looks again); where backing away would put its footprint on the room's wall, it does not."""
     from vexm_bt.robot.search import BACK_OFF, CLOSE_LOOKS, SWEEP
 
     world, truth = make(pose=pose, atoms=[])
-    s = world.search("cup", 2 * len(SWEEP) + len(CLOSE_LOOKS) + 2)
-    for _ in range(5000):
+    room = world.robot.free_pose(pose[0] - BACK_OFF * math.cos(pose[2]), pose[1] - BACK_OFF * math.sin(pose[2]), pose[2])
+    assert room is backs_off  # the room's wall is 0.7 m behind the spot facing +y (the footprint needs 0.26 m)
+    s = world.search("cup", len(SWEEP) + len(CLOSE_LOOKS) + 1)
+    for _ in range(3000):
         if s.poll().done:
             break
         truth.set([])
     assert s.status is GoalStatus.FAILED
     base = world.rig.devices.base
-    backs = [m for m in base.moves if m[0] != 0.0]
-    assert backs == ([(-BACK_OFF, 0.0)] if backs_off else [])
+    if backs_off:
+        assert base.moves[0] == (-BACK_OFF, 0.0)
+    else:
+        assert all(forward == 0.0 for forward, _ in base.moves)  # only the turn that follows
 
 
 def test_initial_state_is_static_facts_and_perception():

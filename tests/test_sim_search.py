@@ -72,8 +72,7 @@ def test_scan_that_starts_in_view_succeeds_at_once():
 
 
 def test_scan_backs_away_once_to_see_the_floor_the_base_hides():
-    """A cup dropped 0.3 m beside the base's centre is below the camera's lowest view from both sweeps' headings;
-    only backing away shows it."""
+    """A cup dropped 0.3 m ahead of the base's centre is below the camera's lowest view; only backing away shows it."""
     import math
 
     from vexm_bt.robot.search import BACK_OFF, SWEEP
@@ -87,8 +86,8 @@ def test_scan_backs_away_once_to_see_the_floor_the_base_hides():
     try:
         scene, body = world.scene, world.scene.robot
         item = "cup"
-        for d in (0.3, 0.32, 0.28):  # a spot to the left where the cup lands on the floor, clear of the base
-            a = body.yaw + math.radians(100)
+        for d in (0.3, 0.32, 0.28):  # a spot ahead where the cup lands on the floor, clear of the base
+            a = body.yaw + math.radians(30)
             scene.drop(item, body.x + d * math.cos(a), body.y + d * math.sin(a))
             scene.settle()
             if world.truth.holds(Atom("on", (item, "floor"))):
@@ -100,13 +99,14 @@ def test_scan_backs_away_once_to_see_the_floor_the_base_hides():
             body.set_pose(*start[:3])
             body.set_head(*start[3:])
             scene.sync()
-            handle = scan(world.lab, item, 2 * len(SWEEP) + 7, lambda names: {})
+            handle = scan(world.lab, item, len(SWEEP) + 4, lambda names: {})
             while handle.poll() is GoalStatus.RUNNING:
                 pass
             found[scan.__name__] = (handle.status, handle.steps, handle.last_action)
-        assert found["NoBackOff"][0] is GoalStatus.FAILED  # two sweeps and turns in place never show it
+        assert found["NoBackOff"][0] is GoalStatus.FAILED  # the sweep alone never shows it
         status, steps, _ = found["ScanSearch"]
-        assert status is GoalStatus.SUCCEEDED and 2 * len(SWEEP) + 1 < steps <= 2 * len(SWEEP) + 7, found
-        assert math.dist((body.x, body.y), start[:2]) == pytest.approx(BACK_OFF, abs=1e-6)  # backed away, once
+        assert status is GoalStatus.SUCCEEDED and len(SWEEP) < steps <= len(SWEEP) + 4, found
+        x, y, yaw = body.x, body.y, body.yaw
+        assert math.dist((x, y), start[:2]) == pytest.approx(BACK_OFF, abs=1e-6) and yaw == pytest.approx(start[2])
     finally:
         world.close()

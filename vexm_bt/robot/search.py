@@ -1,4 +1,4 @@
-"""The scripted visual search on the robot: sweep the head and turn the base in place, backing away once, over
+"""The scripted visual search on the robot: sweep the head, back away once, then turn the base in place, over
 the drivers.
 
 The same script as the simulator's scan (:func:`scan_script`; :mod:`vexm_bt.worlds.sim_scan` imports it from
@@ -34,22 +34,18 @@ SWEEP: tuple[tuple[str, float, float], ...] = (
 TURN = _D(120)
 TURN_TILT = _D(-25)
 # Within about 0.45 m of the camera the base itself hides the floor: a cup the person dropped at their feet lay
-# 0.32 m from the robot's centre, and 30 steps of sweeps and turns in place never showed it. Two sweeps, a turn
-# apart, have seen all round (each covers +-119 degrees with the camera's field); then, once, the base backs
-# away (where the map leaves room behind it) and looks through the low row again before it turns on (the stowed
-# arm hides part of the floor to the right: a cup 0.5 m away 35 degrees right showed at pan -60, not at -45).
-# Backing away earlier brought items behind the base into its blind spot (50 brings on the simulator: 44
-# successes against 47 with the back-off after the first sweep).
+# 0.32 m from the robot's centre, and 30 steps of sweeps and turns in place never showed it. Once, after the
+# first sweep, the base backs away (where the map leaves room behind it) and looks low again, ahead and to
+# either side.
 BACK_OFF = 0.4  # m
-CLOSE_LOOKS = SWEEP[:5]  # the low row
+CLOSE_LOOKS: tuple[tuple[str, float, float], ...] = (
+    ("look-down", 0.0, LOW_TILT), ("look-left", _D(45), LOW_TILT), ("look-right", _D(-45), LOW_TILT))
 
 
 def scan_script(can_back_off: Callable[[], bool]):
-    """The scan's steps, (egocentric action, pan, tilt), shared by the robot and the simulator: SWEEP, a turn,
-    SWEEP; then, where ``can_back_off()`` says the base has room, a back-off of BACK_OFF and CLOSE_LOOKS; then
-    a turn and SWEEP, over and over."""
-    yield from SWEEP
-    yield ("turn-left", None, None)
+    """The scan's steps, (egocentric action, pan, tilt), shared by the robot and the simulator: SWEEP; then,
+    where ``can_back_off()`` says the base has room, a back-off of BACK_OFF and CLOSE_LOOKS; then a turn
+    and SWEEP, over and over."""
     yield from SWEEP
     if can_back_off():
         yield ("move-backward", None, None)

@@ -1,4 +1,4 @@
-"""The scripted visual search, a stand-in for the learned policy: sweep the head, turn in place, back away once.
+"""The scripted visual search, a stand-in for the learned policy: sweep the head, back away once, then turn in place.
 
 Each poll is one egocentric step (look-left/right/up/down moves the pan-tilt, turn-left
 turns the base), followed by a look for the target: the visual stream's p(target) in a fresh
@@ -68,8 +68,8 @@ class SimSearch(SearchHandle):
 
 
 class ScanSearch(SimSearch):
-    """The scripted sweep (:func:`~vexm_bt.robot.search.scan_script`): the head through SWEEP and a turn in place,
-    over and over, with one back-off after the second sweep."""
+    """The scripted sweep (:func:`~vexm_bt.robot.search.scan_script`): the head through SWEEP, a back-off once,
+    then a turn in place and SWEEP, over and over."""
 
     def __init__(self, lab, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]],
                  seen: Callable[[str], float] | None = None):
