@@ -6,11 +6,10 @@ For each seed the lab is built (``SimWorld``, oracle visibility: an item counts 
 covers the ground truth's minimum pixels), and an item of the scene is dropped on the floor at a
 random bearing (within 100 degrees of the base's heading) and distance (0.35-1.1 m from the base's
 centre); a drop that lands on furniture or out of the room is drawn again. The scan then searches
-for it with the budget of a lab search (30 steps), three times from the same scene and head pose:
-with the low row of its sweep at -40 degrees and no back-off (the sweep before the blind-spot fixes:
-the baseline), at ``LOW_TILT`` (-47) and no back-off, and as the scan is now (-47, and a back-off of
-``BACK_OFF`` after the first sweep where the map leaves room). Reported per distance band: searches,
-found, mean steps of the found ones, and the ratio of found (now / baseline) measured in this run.
+for it with the budget of a lab search (30 steps), once with the low row of its sweep at -40
+degrees (the sweep before the blind-spot fix: the baseline) and once at ``LOW_TILT`` (-47), from
+the same scene and head pose. Reported per distance band: searches, found, mean steps of the found
+ones, and the ratio of found (new / baseline) measured in this run.
 """
 
 from __future__ import annotations
@@ -38,19 +37,11 @@ def run(seeds: int, drops: int, budget: int) -> dict:
     import numpy as np
 
     from vexm_bt.atoms import Atom
-    from vexm_bt.robot import search as scan_module
     from vexm_bt.robot.search import LOW_TILT
+    from vexm_bt.worlds import sim_scan as sim_search
     from vexm_bt.worlds.sim import SimConfig, SimWorld
-    from vexm_bt.worlds.sim_scan import ScanSearch
 
-    class NoBackOff(ScanSearch):
-        def _room_behind(self) -> bool:
-            return False
-
-    # name -> (the sweep, the scan class)
-    sweeps = {"baseline_-40": (sweep_with_low_tilt(math.radians(-40)), NoBackOff),
-              "low_tilt_-47": (sweep_with_low_tilt(LOW_TILT), NoBackOff),
-              "now_-47_back_off": (sweep_with_low_tilt(LOW_TILT), ScanSearch)}
+    sweeps = {"baseline_-40": sweep_with_low_tilt(math.radians(-40)), "low_tilt_-47": sweep_with_low_tilt(LOW_TILT)}
     rows = []
     for seed in range(seeds):
         rng = np.random.default_rng(10_000 + seed)
@@ -71,12 +62,12 @@ def run(seeds: int, drops: int, budget: int) -> dict:
             lo, hi = scene.aabb(item)
             dist = math.hypot((lo[0] + hi[0]) / 2 - body.x, (lo[1] + hi[1]) / 2 - body.y)
             row = {"seed": seed, "distance": round(dist, 3)}
-            for name, (sweep, scan) in sweeps.items():
+            for name, sweep in sweeps.items():
                 body.set_pose(*start[:3])
                 body.set_head(*start[3:])
                 scene.sync()
-                scan_module.SWEEP = sweep  # the script reads the sweep from its module: each scan, same scene
-                handle = scan(world.lab, item, budget, lambda names: {})
+                sim_search.SWEEP = sweep  # the scan reads its script from the module: the two sweeps, same scene
+                handle = sim_search.ScanSearch(world.lab, item, budget, lambda names: {})
                 while not handle.poll().done:
                     pass
                 row[name] = handle.steps if handle.status.name == "SUCCEEDED" else None
@@ -98,7 +89,7 @@ def table(result: dict) -> str:
             found.append(len(hit))
             cells.append(f"{len(hit):>20d} {statistics.mean(hit) if hit else float('nan'):6.2f}")
         label = "all" if hi == 9.0 else f"{lo:.2f}-{hi:.2f}"
-        ratio = f"{found[-1] / found[0]:.2f}" if found[0] else "-"
+        ratio = f"{found[1] / found[0]:.2f}" if found[0] else "-"
         lines.append(f"{label:<14} {len(rows):8d} " + " ".join(cells) + f" {ratio:>12}")
     return "\n".join(lines)
 

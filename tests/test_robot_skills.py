@@ -283,29 +283,6 @@ def test_search_folds_an_arm_held_out_before_it_looks():
         truth.set(["(found robot cup)"])
     assert s.status is GoalStatus.SUCCEEDED
 
-
-@pytest.mark.parametrize(("pose", "backs_off"), [((-1.8, -2.3, -math.pi / 2), True), ((-1.8, -2.3, math.pi / 2), False)])
-def test_search_backs_away_once_after_the_first_sweep_where_the_map_leaves_room(pose, backs_off):
-    """The floor within about 0.45 m is hidden by the base: after its first sweep the scan backs away by BACK_OFF
-    (move_relative, then the low looks again); where backing away would put its footprint on the room's wall, it does not."""
-    from vexm_bt.robot.search import BACK_OFF, CLOSE_LOOKS, SWEEP
-
-    world, truth = make(pose=pose, atoms=[])
-    room = world.robot.free_pose(pose[0] - BACK_OFF * math.cos(pose[2]), pose[1] - BACK_OFF * math.sin(pose[2]), pose[2])
-    assert room is backs_off  # the room's wall is 0.7 m behind the spot facing +y (the footprint needs 0.26 m)
-    s = world.search("cup", len(SWEEP) + len(CLOSE_LOOKS) + 1)
-    for _ in range(3000):
-        if s.poll().done:
-            break
-        truth.set([])
-    assert s.status is GoalStatus.FAILED
-    base = world.rig.devices.base
-    if backs_off:
-        assert base.moves[0] == (-BACK_OFF, 0.0)
-    else:
-        assert all(forward == 0.0 for forward, _ in base.moves)  # only the turn that follows
-
-
 def test_initial_state_is_static_facts_and_perception():
     world, _ = make(atoms=["(closeto robot door)", "(on cup table)"])
     init = world.initial_atoms()

@@ -1,10 +1,8 @@
-"""The scripted visual search on the robot: sweep the head, back away once, then turn the base in place, over
-the drivers.
+"""The scripted visual search on the robot: sweep the head, then turn the base in place, over the drivers.
 
-The same script as the simulator's scan (:func:`scan_script`; :mod:`vexm_bt.worlds.sim_scan` imports it from
-here). Each search step is one egocentric move (the head through :data:`SWEEP`, the base back by
-:data:`BACK_OFF` or round by :data:`TURN`), RUNNING while the device moves, then a look for the target in a
-view newer than the move.
+The same script as the simulator's scan (:mod:`vexm_bt.worlds.sim_scan` imports it from here). Each
+search step is one egocentric move (the head through :data:`SWEEP`, or a turn of :data:`TURN`),
+RUNNING while the device moves, then a look for the target in a view newer than the move.
 """
 
 from __future__ import annotations
@@ -33,26 +31,6 @@ SWEEP: tuple[tuple[str, float, float], ...] = (
 )
 TURN = _D(120)
 TURN_TILT = _D(-25)
-# Within about 0.45 m of the camera the base itself hides the floor: a cup the person dropped at their feet lay
-# 0.32 m from the robot's centre, and 30 steps of sweeps and turns in place never showed it. Once, after the
-# first sweep, the base backs away (where the map leaves room behind it) and looks low again, ahead and to
-# either side.
-BACK_OFF = 0.4  # m
-CLOSE_LOOKS: tuple[tuple[str, float, float], ...] = (
-    ("look-down", 0.0, LOW_TILT), ("look-left", _D(45), LOW_TILT), ("look-right", _D(-45), LOW_TILT))
-
-
-def scan_script(can_back_off: Callable[[], bool]):
-    """The scan's steps, (egocentric action, pan, tilt), shared by the robot and the simulator: SWEEP; then,
-    where ``can_back_off()`` says the base has room, a back-off of BACK_OFF and CLOSE_LOOKS; then a turn
-    and SWEEP, over and over."""
-    yield from SWEEP
-    if can_back_off():
-        yield ("move-backward", None, None)
-        yield from CLOSE_LOOKS
-    while True:
-        yield ("turn-left", None, None)
-        yield from SWEEP
 
 
 class FreshView(GoalHandle):
@@ -81,24 +59,23 @@ class RobotScan(SearchHandle):
                  seen: Callable[[str], float], stamp: Callable[[], float | None]):
         super().__init__(target, budget)
         self.robot, self.perceive, self.seen, self.stamp = robot, perceive, seen, stamp
-        self.script = scan_script(self._room_behind)
+        self.script = self._script()
         # the arm held out (after a grasp, a lift or a hand-over) hides the floor in front of the base, where a
         # slipped or dropped item lies: fold it first (a later plan lowers a stowed arm again at no cost)
         self.stowing: GoalHandle | None = robot.stow()()
         self.current: GoalHandle | None = FreshView(stamp)  # look before moving: it may be in view already
         self.looking = True
 
-    def _room_behind(self) -> bool:
-        x, y, yaw = self.robot.pose()
-        return self.robot.free_pose(x - BACK_OFF * math.cos(yaw), y - BACK_OFF * math.sin(yaw), yaw)
+    @staticmethod
+    def _script():
+        while True:
+            yield from SWEEP
+            yield ("turn-left", None, None)
 
     def _move(self) -> GoalHandle:
         action, pan, tilt = next(self.script)
         self.last_action = action
         r = self.robot
-        if action == "move-backward":
-            self._after_turn = move_head(r.dev.head, 0.0, LOW_TILT)
-            return r.dev.base.move_relative(-BACK_OFF, 0.0)
         if action == "turn-left":
             _, _, yaw = r.pose()
             # the head comes round first, then the base turns (one goal per device at a time)

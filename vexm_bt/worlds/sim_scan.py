@@ -1,4 +1,4 @@
-"""The scripted visual search, a stand-in for the learned policy: sweep the head, back away once, then turn in place.
+"""The scripted visual search, a stand-in for the learned policy: sweep the head, then turn in place.
 
 Each poll is one egocentric step (look-left/right/up/down moves the pan-tilt, turn-left
 turns the base), followed by a look for the target: the visual stream's p(target) in a fresh
@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 from vexm_bt.atoms import Atom
 from vexm_bt.records import SearchHandle
-from vexm_bt.robot.search import BACK_OFF, LOW_TILT, TURN, scan_script  # the scan's script, shared with the robot's
+from vexm_bt.robot.search import SWEEP, TURN  # the scan's script, shared with the robot's  # noqa: F401
 from vexm_bt.sim.geometry import wrap
 
 _D = math.radians
@@ -68,25 +68,22 @@ class SimSearch(SearchHandle):
 
 
 class ScanSearch(SimSearch):
-    """The scripted sweep (:func:`~vexm_bt.robot.search.scan_script`): the head through SWEEP, a back-off once,
-    then a turn in place and SWEEP, over and over."""
+    """The scripted sweep: the head through SWEEP, then a turn in place, over and over."""
 
     def __init__(self, lab, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]],
                  seen: Callable[[str], float] | None = None):
         super().__init__(lab, target, budget, perceive, seen)
-        self.script = scan_script(self._room_behind)
+        self.script = self._script()
 
-    def _room_behind(self) -> bool:
-        body = self.lab.scene.robot
-        return self.lab.free_pose(body.x - BACK_OFF * math.cos(body.yaw), body.y - BACK_OFF * math.sin(body.yaw), body.yaw)
+    def _script(self):
+        while True:
+            yield from SWEEP
+            yield ("turn-left", None, None)
 
     def _step(self) -> str:
         action, pan, tilt = next(self.script)
         body = self.lab.scene.robot
-        if action == "move-backward":
-            body.set_pose(body.x - BACK_OFF * math.cos(body.yaw), body.y - BACK_OFF * math.sin(body.yaw), body.yaw)
-            body.set_head(0.0, LOW_TILT)
-        elif action == "turn-left":
+        if action == "turn-left":
             body.set_pose(body.x, body.y, wrap(body.yaw + TURN))
             body.set_head(0.0, _D(-25))
         else:
