@@ -4,7 +4,7 @@
 
 For each seed the lab is built (``SimWorld``, oracle visibility: an item counts as seen when it
 covers the ground truth's minimum pixels), and an item of the scene is dropped on the floor at a
-random bearing (within 100 degrees of the base's heading) and distance (0.35-1.1 m from the base's
+random bearing (within 100 degrees of the base's heading) and distance (0.25-1.1 m from the base's
 centre); a drop that lands on furniture or out of the room is drawn again. The scan then searches
 for it with the budget of a lab search (30 steps), once with the low row of its sweep at -40
 degrees (the sweep before the blind-spot fix: the baseline) and once at ``LOW_TILT`` (-47), from
@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-BANDS = ((0.35, 0.6), (0.6, 0.85), (0.85, 1.1))
+BANDS = ((0.25, 0.45), (0.45, 0.6), (0.6, 0.85), (0.85, 1.1))
 
 
 def sweep_with_low_tilt(tilt: float):
@@ -51,7 +51,7 @@ def run(seeds: int, drops: int, budget: int) -> dict:
         item = sorted(scene.items)[0]
         for _ in range(drops):
             for _try in range(20):
-                d, b = rng.uniform(0.35, 1.1), rng.uniform(-math.radians(100), math.radians(100))
+                d, b = rng.uniform(0.25, 1.1), rng.uniform(-math.radians(100), math.radians(100))
                 x, y = body.x + d * math.cos(body.yaw + b), body.y + d * math.sin(body.yaw + b)
                 scene.drop(item, x, y, rng=rng)
                 scene.settle()
