@@ -404,3 +404,40 @@ def test_the_person_in_front_of_the_base_not_of_the_head(lab):
     assert checks._person_in_front(seen_with_head_at(0.0)) == pytest.approx(0.9)
     assert checks._person_in_front(seen_with_head_at(math.radians(120))) == 0.0  # the base turned away
     assert checks._person_in_front(Perception({}, seen_with_head_at(0.0).pose, (320, 240))) is None  # not seen: the network's
+
+
+def test_the_item_let_go_still_where_the_fingers_opened_is_in_the_persons_hand(lab):
+    """After a hand-over the crop may read the person's hand empty with the item in it; seen still where the fingers
+    opened (here too near for the depth sensor), with the hand open, it did not fall: the person holds it."""
+    from vexm_bt.robot.map_reads import world_points
+
+    checks = VisionChecks(lab, stream=None)
+    arm, body = lab.rig.arm, lab.scene.robot
+    seg = cup_on_table_perception().objects["cup"].segment
+    pose = CameraPose(290.0, 290.0, 160.0, 120.0, np.array([-0.09, 0.0, 1.24]), np.array([1.0, 0.0, -0.3]) / math.hypot(1.0, 0.3),
+                      np.array([0.3, 0.0, 1.0]) / math.hypot(1.0, 0.3))
+    opened = pose.back_project(np.array([150.0]), np.array([117.0]), np.array([0.6]))[0]  # base frame, inside the near limit
+    odo = lab.rig.base.odometry()
+    holding, free = Atom("holding", ("person", "spraybottle")), Atom("free", ("person", "hand"))
+
+    def read(box, centre_depth) -> dict:
+        item = PerceivedObject("spraybottle", 0.9, box, seg, ObjectGeometry(box, np.zeros((0, 3)), 0.0, 0.0),
+                               centre_depth=centre_depth)
+        values = {holding: 0.0, free: 0.9}
+        checks._held_values([holding, free], Perception({"spraybottle": item}, pose, (320, 240)), values)
+        return values
+
+    saved, saved_open = body.fingers(), arm.opened_at
+    try:
+        arm.opened_at = world_points(opened[None, :], (odo.x, odo.y, odo.theta))[0]
+        checks.let_go, checks.in_hand = "spraybottle", None
+        body.set_fingers(0.0)  # the hand open: it holds nothing
+        at_fingers = (130.0, 95.0, 170.0, 139.0)
+        assert read(at_fingers, (0.0, 1.0)) == {holding: pytest.approx(0.9), free: pytest.approx(0.1)}
+        assert read(at_fingers, (2.4, 0.0)) == {holding: 0.0, free: 0.9}  # read 2.4 m away: on the floor beyond, not there
+        assert read((0.0, 5.0, 40.0, 49.0), (0.0, 1.0)) == {holding: 0.0, free: 0.9}  # seen up and aside, not there
+        body.set_fingers(0.6 * FINGER_CLOSED)  # the fingers stopped on something: it was not let go
+        assert read(at_fingers, (0.0, 1.0)) == {holding: 0.0, free: 0.9}
+    finally:
+        body.set_fingers(saved)
+        arm.opened_at = saved_open
