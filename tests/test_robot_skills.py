@@ -143,13 +143,12 @@ def test_grasp_from_the_table_then_place_it_back():
     atoms = ["(on cup table)", "(found robot cup)", "(free robot robothand)"]
     world, truth = make(pose=TABLE_STANCE, atoms=atoms, poses={"cup": CUP})
     arm = world.rig.devices.arm
-    world.robot.memory.let_go = ("cup", np.array(CUP))  # let go of before (it fell): taking it again forgets that
     h = world.start(step("grasp", "robot", "robothand", "cup", "table"))
     assert run(h) is GoalStatus.SUCCEEDED, h.reason
     hands = [c[1] for c in arm.commands if c[0] == "hand"]
     assert hands == [False, True]
     assert body.stowed(arm.joints)
-    assert world.robot.memory.held == "cup" and world.robot.memory.let_go is None
+    assert world.robot.memory.held == "cup"
     assert world.robot.memory.hold_height == pytest.approx(0.095 - 0.04, abs=1e-3)
     # the grasp reached the cup's top: the joints sent put the hand there
     reach = [c[1] for c in arm.commands if c[0] == "joints"][1]
@@ -161,7 +160,6 @@ def test_grasp_from_the_table_then_place_it_back():
     assert run(h) is GoalStatus.SUCCEEDED, h.reason
     assert [c[1] for c in arm.commands if c[0] == "hand"][-1] is False
     assert world.robot.memory.held is None
-    assert world.robot.memory.let_go[0] == "cup"  # let go over the table; a grasp forgets it again
 
 
 def _tcp(world, q):

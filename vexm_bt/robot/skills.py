@@ -425,7 +425,7 @@ def _pick(r: Robot, item: str, where: str) -> list[Phase]:
         return grip - 0.1 * r.towards(grip) if front else grip + np.array([0, 0, 0.1])
 
     def took():
-        r.memory.held, r.memory.hold_height, r.memory.let_go = item, state["hold"], None
+        r.memory.held, r.memory.hold_height = item, state["hold"]
         r.memory.grip_yaw = body.arm_yaw(body.to_base(r.pose(), state["grip"]))
         r.memory.grip_front = front
 
