@@ -204,8 +204,6 @@ def test_raise_arm_needs_the_hand_and_hand_over_lets_go():
     h = world.start(step("hand-over", "robot", "robothand", "cup", "person", "hand"))
     assert run(h) is GoalStatus.SUCCEEDED, h.reason
     assert world.rig.devices.arm.commands[-2] == ("hand", False) or ("hand", False) in world.rig.devices.arm.commands
-    item, where = world.robot.memory.let_go  # what was let go, and where the hand was: a search for it starts there
-    assert item == "cup" and math.dist(where[:2], (1.45, -1.45)) < 0.3
 
 
 def test_open_the_toolbox_sweeps_the_lid_edge_upwards():
@@ -284,32 +282,6 @@ def test_search_folds_an_arm_held_out_before_it_looks():
             break
         truth.set(["(found robot cup)"])
     assert s.status is GoalStatus.SUCCEEDED
-
-
-@pytest.mark.parametrize(("pose", "let_go", "backs_off"), [
-    ((-1.8, -2.3, -math.pi / 2), ("cup", 0.5), True),  # let go 0.5 m ahead (a hand-over): the floor there is hidden
-    ((-1.8, -2.3, -math.pi / 2), ("cup", 1.5), False),  # let go further out: the sweep sees there
-    ((-1.8, -2.3, -math.pi / 2), ("hammer", 0.5), False),  # another item
-    ((-1.8, -2.3, math.pi / 2), ("cup", 0.5), False),  # the room's wall behind: no room to back away
-])
-def test_search_for_what_the_hand_let_go_near_the_base_backs_away_first(pose, let_go, backs_off):
-    """The base hides the floor within about 0.45 m: an item the hand let go of near it is looked for from further
-    back, the back-off the first search step."""
-    from vexm_bt.robot.search import BACK_OFF
-
-    world, truth = make(pose=pose, atoms=[])
-    ahead = np.array([pose[0] + let_go[1] * math.cos(pose[2]), pose[1] + let_go[1] * math.sin(pose[2]), 0.9])
-    world.robot.memory.let_go = (let_go[0], ahead)
-    s = world.search("cup", 3)
-    for _ in range(500):
-        if s.poll().done:
-            break
-        truth.set([])
-    base = world.rig.devices.base
-    assert s.status is GoalStatus.FAILED
-    assert (base.moves[:1] == [(-BACK_OFF, 0.0)]) is backs_off
-    assert not any(forward != 0.0 for forward, _ in base.moves[1 if backs_off else 0:])  # once
-
 
 def test_initial_state_is_static_facts_and_perception():
     world, _ = make(atoms=["(closeto robot door)", "(on cup table)"])

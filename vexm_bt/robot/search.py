@@ -31,13 +31,6 @@ SWEEP: tuple[tuple[str, float, float], ...] = (
 )
 TURN = _D(120)
 TURN_TILT = _D(-25)
-# Within about 0.45 m of the camera the base itself hides the floor at any tilt. An item the hand let go of within
-# LET_GO_NEAR of the base's centre (a hand-over the person dropped: the cup lay 0.32 m away, and 30 steps of
-# sweeps and turns never showed it) is looked for from BACK_OFF further back first, where the map leaves room.
-# Only then: backing away brings what lies behind the base into its blind spot (a back-off in every scan cost
-# 3 of 36 near drops in bench/bench_scan_reach.py, and 3 of 50 sim brings when it came after the first sweep).
-LET_GO_NEAR = 0.8  # m
-BACK_OFF = 0.4  # m
 
 
 class FreshView(GoalHandle):
@@ -67,23 +60,11 @@ class RobotScan(SearchHandle):
         super().__init__(target, budget)
         self.robot, self.perceive, self.seen, self.stamp = robot, perceive, seen, stamp
         self.script = self._script()
-        self.back_off = self._let_go_near(robot, target)
         # the arm held out (after a grasp, a lift or a hand-over) hides the floor in front of the base, where a
         # slipped or dropped item lies: fold it first (a later plan lowers a stowed arm again at no cost)
         self.stowing: GoalHandle | None = robot.stow()()
         self.current: GoalHandle | None = FreshView(stamp)  # look before moving: it may be in view already
         self.looking = True
-
-    @staticmethod
-    def _let_go_near(robot, target: str) -> bool:
-        """Whether ``target`` is what the hand last let go of, within LET_GO_NEAR of the base, with room to back away."""
-        let_go = robot.memory.let_go
-        if let_go is None or let_go[0] != target or let_go[1] is None:
-            return False
-        x, y, yaw = robot.pose()
-        if math.hypot(float(let_go[1][0]) - x, float(let_go[1][1]) - y) > LET_GO_NEAR:
-            return False
-        return robot.free_pose(x - BACK_OFF * math.cos(yaw), y - BACK_OFF * math.sin(yaw), yaw)
 
     @staticmethod
     def _script():
@@ -111,11 +92,6 @@ class RobotScan(SearchHandle):
                 self.fail(f"search: stowing the arm: {self.stowing.reason}")
                 return
             self.stowing, self.current = None, FreshView(self.stamp)  # a view after the arm moved
-            return
-        if self.back_off:  # the first step: the sweep that follows looks from there
-            self.back_off, self.looking, self.last_action = False, False, "move-backward"
-            self.current = self.robot.dev.base.move_relative(-BACK_OFF, 0.0)
-            self._after_turn = move_head(self.robot.dev.head, 0.0, LOW_TILT)
             return
         status = self.current.poll()
         if status is GoalStatus.RUNNING:

@@ -68,7 +68,6 @@ class Memory:
     tcp: np.ndarray | None = None  # the last point the hand was sent to (world)
     grip_yaw: float | None = None  # joint 1's angle (base frame) when the hand closed on what it holds
     grip_front: bool = False  # taken from the front (a hand pointing down later may tilt it)
-    let_go: tuple[str, np.ndarray | None] | None = None  # the item the hand last let go of, and where the hand was (world)
 
 
 class Robot:
@@ -497,7 +496,7 @@ def _put(r: Robot, item: str, where: str, kind: str) -> list[Phase]:
         return state["spot"] + np.array([0, 0, state["hold"] + drop])
 
     def let_go():
-        r.memory.held, r.memory.let_go = None, (item, r.memory.tcp)
+        r.memory.held = None
 
     keep = not front  # a hand pointing down turns what it holds back to the heading it was taken at: long tools fit boxes
     return [r.do(check), adjust, r.do(choose), r.reach(above, pitches, name=f"over {where}", keep_heading=keep),
@@ -522,7 +521,7 @@ def _hand_over(r: Robot, a: dict) -> list[Phase]:
         return None
 
     def let_go():
-        r.memory.held, r.memory.let_go = None, (item, r.memory.tcp)
+        r.memory.held = None
 
     def back():
         tcp = r.memory.tcp
