@@ -63,7 +63,8 @@ class RobotScan(SearchHandle):
         # the arm held out (after a grasp, a lift or a hand-over) hides the floor in front of the base, where a
         # slipped or dropped item lies: fold it first (a later plan lowers a stowed arm again at no cost)
         self.stowing: GoalHandle | None = robot.stow()()
-        self.current: GoalHandle | None = FreshView(stamp)  # look before moving: it may be in view already
+        # look before moving: it may be in view already (after the fold, in a view newer than it)
+        self.current: GoalHandle | None = FreshView(stamp) if self.stowing is None else None
         self.looking = True
 
     @staticmethod

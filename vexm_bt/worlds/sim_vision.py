@@ -376,11 +376,12 @@ class VisionChecks:
                     # a hand that holds is not free, and what it holds rests on nothing
                     values[atom] = min(values[atom], 1.0 - held)
         still_there = self._let_go_still_there(perception, arm)
-        for atom in atoms:
-            if still_there > 0.0 and atom == Atom("holding", ("person", self.let_go)):
-                values[atom] = max(values.get(atom, 0.0), still_there)
-            elif still_there > 0.0 and atom == Atom("free", ("person", "hand")) and atom in values:
-                values[atom] = min(values[atom], 1.0 - still_there)  # a hand that holds is not free
+        if still_there > 0.0:
+            given, free = Atom("holding", ("person", self.let_go)), Atom("free", ("person", "hand"))
+            if given in atoms:
+                values[given] = max(values.get(given, 0.0), still_there)
+            if free in atoms and free in values:
+                values[free] = min(values[free], 1.0 - still_there)  # a hand that holds is not free
         hand = perception.objects.get("robothand") if perception is not None else None
         if hand is None or hand.grasp is None:
             return
