@@ -164,6 +164,24 @@ def test_lost_connection_fails_running_goal(emu, arm):
     arm.stop()  # cannot reach the arm; must not raise or hang
 
 
+def test_connect_waits_for_the_first_joint_state(emu):
+    emu.accepting, emu.hang = True, False
+    a = JacoRosbridge(JacoConfig(port=emu.port, connect_timeout=3.0))
+    a.connect()
+    try:
+        assert a.state().joints  # answers at once: connect() returned only with a joint state in hand
+    finally:
+        a.disconnect()
+    emu.joint_state_on = False
+    try:
+        b = JacoRosbridge(JacoConfig(port=emu.port, connect_timeout=0.5))
+        with pytest.raises(DriverError, match="no joint state on /j2n6s300_driver/out/joint_state"):
+            b.connect()
+        assert not b.is_connected
+    finally:
+        emu.joint_state_on = True
+
+
 def test_connect_without_rosbridge_raises(emu):
     emu.accepting = False
     a = JacoRosbridge(JacoConfig(port=emu.port, connect_timeout=0.5))

@@ -117,6 +117,14 @@ class JacoRosbridge(Arm):
         self._state_topic.subscribe(self._on_joint_state)
         self._services = {name: roslibpy.Service(ros, f"{p}/in/{name}", f"kinova_msgs/{name.title()}")
                           for name in ("stop", "start")}
+        # state() must answer once connect() returns: wait for kinova_driver's first joint state
+        deadline = time.monotonic() + cfg.connect_timeout
+        while self._joint_state is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        if self._joint_state is None:
+            self.disconnect()
+            raise DriverError(f"no joint state on {p}/out/joint_state within {cfg.connect_timeout} s", source=self.url,
+                              fix=f"check that kinova_bringup runs with kinova_robotName:={cfg.robot_name}")
 
     def disconnect(self) -> None:
         ros, self._ros = self._ros, None

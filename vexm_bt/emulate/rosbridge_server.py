@@ -267,6 +267,7 @@ class KinovaRosbridgeEmulator(RosbridgeServer):
         self.service_calls: list[str] = []
         self.abort_next: str | None = None
         self.hang = False
+        self.joint_state_on = True  # False: a driver whose joint-state publisher is silent
         self._status: dict[str, dict[str, tuple[int, str, float]]] = {s: {} for s in self.servers}  # gid -> status, text, ended
 
     # ------------------------------------------------------------ server thread
@@ -375,7 +376,7 @@ class KinovaRosbridgeEmulator(RosbridgeServer):
         for server in self.servers:
             await self._publish_status(ws, server)
         topic = f"{self.prefix}/out/joint_state"
-        if topic in self._conns.get(ws, ()):
+        if self.joint_state_on and topic in self._conns.get(ws, ()):
             joints, fingers = self.backend.joint_state() if self.backend is not None else (self.joints_deg, self.fingers)
             r = self.robot
             names = [f"{r}_joint_{i}" for i in range(1, 7)] + [f"{r}_joint_finger_{i}" for i in range(1, 4)]
