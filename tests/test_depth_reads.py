@@ -18,6 +18,7 @@ from vexm_bt.robot.opening_read import open_probability  # noqa: E402
 from vexm_bt.vision.geometry import ObjectGeometry  # noqa: E402
 from vexm_bt.vision.perception import PerceivedObject, Perception  # noqa: E402
 from vexm_bt.vision.segment import Segment  # noqa: E402
+from vexm_bt.worlds.check_rig import SimCheckRig  # noqa: E402
 from vexm_bt.worlds.sim import SimConfig, SimWorld  # noqa: E402
 from vexm_bt.worlds.sim_vision import DEPTH_RANGE, ITEMS, VisionChecks, _seen_in  # noqa: E402
 
@@ -42,7 +43,7 @@ def _stand_and_look(lab, prop_name: str, back: float = 0.0) -> None:
 def _frame(lab):
     shot = lab.rig.camera.read()
     odo = lab.rig.base.odometry()
-    return shot.depth, VisionChecks(lab, stream=None)._pose(), (odo.x, odo.y, odo.theta)
+    return shot.depth, VisionChecks(SimCheckRig(lab), stream=None)._pose(), (odo.x, odo.y, odo.theta)
 
 
 @pytest.mark.parametrize("prop_name, back", [("toolbox", 0.0), ("toolbox", 0.3), ("door", 0.0)])
@@ -132,7 +133,7 @@ def test_an_item_without_segmented_pixels_is_placed_by_its_boxs_centre(world):
     rect, z0, z1 = lab.scene.layout.props["toolbox"].inner()
     _stand_and_look(lab, "toolbox")
     _, camera, pose = _frame(lab)
-    checks = VisionChecks(lab, stream=None)
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
     inner = (rect, z0, z1)
     # the pixel where the centre of the inside's floor is seen, and the depth along the optical axis there
     centre = base_points(np.array([[rect.cx, rect.cy, z0 + 0.01]]), pose)[0]
@@ -147,7 +148,7 @@ def test_an_item_without_segmented_pixels_is_placed_by_its_boxs_centre(world):
 
 def test_a_repair_puts_an_item_seen_lying_on_the_floor_there_though_the_floor_was_not_detected(world):
     lab = world.lab
-    checks = VisionChecks(lab, stream=None)
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
     odo = lab.rig.base.odometry()
     x, y = odo.x + 0.8 * math.cos(odo.theta), odo.y + 0.8 * math.sin(odo.theta)
     rng = np.random.default_rng(0)

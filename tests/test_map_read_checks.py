@@ -17,6 +17,7 @@ from vexm_bt.robot.map_reads import base_points  # noqa: E402
 from vexm_bt.vision.geometry import CameraPose, ObjectGeometry  # noqa: E402
 from vexm_bt.vision.grasp import CLASSES, CLOSE  # noqa: E402
 from vexm_bt.vision.perception import PerceivedObject, Perception  # noqa: E402
+from vexm_bt.worlds.check_rig import SimCheckRig  # noqa: E402
 from vexm_bt.worlds.sim import SimConfig, SimWorld  # noqa: E402
 from vexm_bt.worlds.sim_vision import VisionChecks  # noqa: E402
 
@@ -52,7 +53,7 @@ def _floor_spot_near_robot(lab, distance: float):
 
 
 def test_an_item_on_the_floor_within_reach_raises_on_floor_and_the_floors_closeness(lab):
-    checks = VisionChecks(lab, stream=None)
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
     x, y = _floor_spot_near_robot(lab, 0.7)
     p = _perception_with(lab, "cup", (x, y, 0.0))
     on_floor, on_table = Atom("on", ("cup", "floor")), Atom("on", ("cup", "table"))
@@ -70,7 +71,7 @@ def test_an_item_on_the_floor_within_reach_raises_on_floor_and_the_floors_closen
 
 
 def test_only_the_atoms_given_are_raised_and_a_held_item_rests_on_nothing(lab):
-    checks = VisionChecks(lab, stream=None)
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
     x, y = _floor_spot_near_robot(lab, 0.7)
     on_floor = Atom("on", ("cup", "floor"))
     values = {on_floor: 0.1}
@@ -91,7 +92,7 @@ def test_only_the_atoms_given_are_raised_and_a_held_item_rests_on_nothing(lab):
 
 
 def test_inside_the_toolbox_is_not_on_the_floor(lab):
-    checks = VisionChecks(lab, stream=None)
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
     rect, z0, _ = lab.scene.layout.props["toolbox"].inner()
     p = _perception_with(lab, "cup", (rect.cx, rect.cy, z0))
     inside, on_floor = Atom("inside", ("cup", "toolbox")), Atom("on", ("cup", "floor"))
@@ -119,7 +120,7 @@ def test_a_repair_keeps_what_the_stream_cannot_see():
 def test_the_item_the_fingers_closed_on_is_the_one_held_and_then_the_one_handed_over(lab):
     from vexm_bt.vision.grasp import HOLDS
 
-    checks = VisionChecks(lab, stream=None)
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
     arm = lab.rig.arm
     grip = np.array([1.0, 2.0, 0.8])
     # the stream saw the screwdriver there, named a spanner too (less sure), and the hammer elsewhere
@@ -181,7 +182,7 @@ def test_the_item_the_fingers_closed_on_is_the_one_held_and_then_the_one_handed_
 
 
 def test_the_person_close_by_their_feet_on_the_floor_and_a_filled_container_is_not_empty(lab):
-    checks = VisionChecks(lab, stream=None)
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
     seg = cup_on_table_perception().objects["cup"].segment
     tilt = 0.6  # the head tilted down, as at an approach's standoff
     pose = CameraPose(290.0, 290.0, 160.0, 120.0, np.array([0.0, 0.0, 1.2]), np.array([math.cos(tilt), 0.0, -math.sin(tilt)]),
@@ -222,7 +223,7 @@ def test_the_person_close_by_their_feet_on_the_floor_and_a_filled_container_is_n
 def test_the_person_filling_the_image_is_close_by_the_depth_at_their_centre_or_its_hole(lab):
     """At an approach's standoff with the head level the person fills the image: no feet in view, and the
     segmentation may settle on the wall behind a shirt of its colour. The depth at the box's centre reads the body."""
-    checks = VisionChecks(lab, stream=None)
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
     seg = cup_on_table_perception().objects["cup"].segment
     level = CameraPose(290.0, 290.0, 160.0, 120.0, np.array([-0.09, 0.0, 1.24]), np.array([1.0, 0.0, 0.0]),
                        np.array([0.0, 0.0, 1.0]))
@@ -254,7 +255,7 @@ def test_centre_depth_reads_the_middle_of_the_box():
 
 def test_the_persons_hand_close_to_the_grasp_point_by_depth_or_by_its_hole(lab):
     """The item the robot holds hides the person's fingers from the crop: the hand's box and the arm's kinematics say."""
-    checks = VisionChecks(lab, stream=None)
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
     seg = cup_on_table_perception().objects["cup"].segment
     pose = CameraPose(290.0, 290.0, 160.0, 120.0, np.array([-0.09, 0.0, 1.24]), np.array([1.0, 0.0, 0.0]),
                       np.array([0.0, 0.0, 1.0]))
@@ -280,7 +281,7 @@ def test_the_persons_hand_close_to_the_grasp_point_by_depth_or_by_its_hole(lab):
 
 
 def test_an_item_seen_in_the_container_the_hand_let_go_over_is_the_one_let_go_whatever_its_name(lab):
-    checks = VisionChecks(lab, stream=None)
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
     rect, z0, _ = lab.scene.layout.props["toolbox"].inner()
     inside = Atom("inside", ("spanner", "toolbox"))
     seen_as_other = _perception_with(lab, "spraybottle", (rect.cx, rect.cy, z0), prob=0.7)  # a spanner seen end-on
@@ -351,7 +352,7 @@ def test_a_dispose_drops_where_the_camera_sees_over_the_walls(lab):
 
 
 def test_the_arm_that_holds_nothing_makes_its_hand_free_in_view_or_not(lab):
-    checks = VisionChecks(lab, stream=None)
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
     free = Atom("free", ("robot", "robothand"))
     arm, body = lab.rig.arm, lab.scene.robot
     nothing_in_view = Perception({}, cup_on_table_perception().pose, (320, 240))
@@ -391,7 +392,7 @@ def test_the_arm_that_holds_nothing_makes_its_hand_free_in_view_or_not(lab):
 
 def test_the_person_in_front_of_the_base_not_of_the_head(lab):
     """InFront(robot, person) is about the base's heading: a head turned back to a person behind the base sees them."""
-    checks = VisionChecks(lab, stream=None)
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
     seg = cup_on_table_perception().objects["cup"].segment
 
     def seen_with_head_at(pan: float) -> Perception:
@@ -411,7 +412,7 @@ def test_the_item_let_go_still_where_the_fingers_opened_is_in_the_persons_hand(l
     opened (here too near for the depth sensor), with the hand open, it did not fall: the person holds it."""
     from vexm_bt.robot.map_reads import world_points
 
-    checks = VisionChecks(lab, stream=None)
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
     arm, body = lab.rig.arm, lab.scene.robot
     seg = cup_on_table_perception().objects["cup"].segment
     pose = CameraPose(290.0, 290.0, 160.0, 120.0, np.array([-0.09, 0.0, 1.24]), np.array([1.0, 0.0, -0.3]) / math.hypot(1.0, 0.3),

@@ -51,6 +51,20 @@ def run(handle, polls: int = 2000) -> GoalStatus:
 # ---------------------------------------------------------------- the map
 
 
+def test_map_panel_from_the_served_map_samples_the_lids_plane(tmp_path):
+    text = ("robot_start: [0, 0, 0]\nlandmarks:\n  box:\n    pose: [0, 0, 0]\n    half: [0.3, 0.15]\n    height: 0.3\n"
+            "    approach: null\n    look: [0, 0, 0.3]\n    openable: true\n"
+            "    panel: {closed: [[0, 0, 0.3], [0, 0.3, 0.3], [0.6, 0, 0.3], [0.6, 0.3, 0.3]],\n"
+            "            open: [[0, 0, 0.3], [0, 0.3, 0.3], [0, 0, 0.9], [0, 0.3, 0.9]], half: 0.01}\n")
+    path = tmp_path / "m.yaml"
+    path.write_text(text)
+    panel = load_map(path).landmarks["box"].panel
+    closed, opened = panel.samples(False), panel.samples(True)
+    assert closed.shape == opened.shape == (21 * 11, 3) and panel.half == 0.01
+    assert closed[:, 2] == pytest.approx(0.3) and opened[:, 0] == pytest.approx(0.0)  # hinged up about x = 0
+    assert closed.min(axis=0) == pytest.approx((0, 0, 0.3)) and opened.max(axis=0) == pytest.approx((0, 0.3, 0.9))
+
+
 def test_map_fixture_loads():
     m = load_map(MAP)
     assert set(m.landmarks) >= {"table", "shelf", "toolbox", "door", "floor", "chair", "tvmonitor"}
@@ -67,6 +81,8 @@ def test_map_fixture_loads():
      "    look: [0, 0, 0]\n", 4, "pose[2] must be a number"),
     ("robot_start: [0, 0, 0]\nlandmarks: {}\ncolour: red\n", 3, "unknown key 'colour'"),
     ("robot_start: [0, 0, 0\n", None, "bad YAML"),
+    ("robot_start: [0, 0, 0]\nlandmarks:\n  t:\n    pose: [0, 0, 0]\n    half: [1, 1]\n    height: 1\n    approach: [0, 0, 0]\n"
+     "    look: [0, 0, 0]\n    panel: {closed: [[0, 0, 0]], open: [[0, 0, 0]], half: 0.01}\n", 9, "panel.closed must be a list of 4"),
 ])
 def test_map_errors_name_file_and_line(tmp_path, text, line, words):
     path = tmp_path / "m.yaml"
@@ -418,43 +434,44 @@ class _FakeCamera:
 
 
 class _FakeStream:
-    """The visual stream's interface: push, reset, frames, buffer, open_channel(...).V."""
+    """The visual stream's interface as the vision checks use it: push, reset, frames, buffer, pose, open_channel; it
+    sees a cup 1.2 m ahead of the base, at table height."""
 
     def __init__(self, holds=()):
         import types
 
-        self.holds, self.buffer, self.frames, self.poses = set(holds), 2, [], []
-        self._det = types.SimpleNamespace(boxes=np.array([[28.0, 20.0, 36.0, 28.0]]), classes=["cup"], scores=np.array([0.9]))
+        self.holds, self.buffer, self.frames, self.poses, self.pose = set(holds), 2, [], [], None
+        geometry = types.SimpleNamespace(has_points=True, points=np.array([[1.2, 0.0, 0.8]] * 20))
+        self.perception = types.SimpleNamespace(objects={"cup": types.SimpleNamespace(prob=0.9, geometry=geometry)})
 
     def reset(self):
         self.frames.clear()
 
     def push(self, rgb, depth, pose):
-        self.frames.append(rgb)
+        self.frames.append((None, rgb, depth))
         self.poses.append(pose)
-        return self._det
+        self.pose = pose
 
     def open_channel(self, atoms):
-        import types
+        from vexm_bt.vision.stream import Channel
 
-        return types.SimpleNamespace(V={a: 1.0 if a in self.holds else 0.0 for a in atoms})
+        return Channel(tuple(atoms), list(self.frames), {a: 1.0 if a in self.holds else 0.0 for a in atoms}, self.perception)
 
 
-def test_vision_checks_fill_the_buffer_then_answer_and_place_what_they_see():
+def test_vision_checks_on_the_robot_fill_the_buffer_then_answer_and_place_what_they_see():
     stream = _FakeStream(holds={Atom("on", ("cup", "table"))})
-    rig = RobotRig({"base": FakeBase(*TABLE_STANCE), "arm": FakeArm(), "pan_tilt": FakePanTilt(), "camera": _FakeCamera()},
+    camera = _FakeCamera()
+    rig = RobotRig({"base": FakeBase(*TABLE_STANCE), "arm": FakeArm(), "pan_tilt": FakePanTilt(), "camera": camera},
                    load_map(MAP))
     rig.connect()
     world = RobotWorld(rig, checks="vision", stream=stream)
     atoms = [Atom("on", ("cup", "table")), Atom("holding", ("robot", "cup"))]
-    look = world.look(atoms, [True, False])
-    assert look.poll() is GoalStatus.RUNNING  # one frame of two
-    assert look.poll() is GoalStatus.SUCCEEDED
+    assert world.look(atoms, [True, False]) is None  # the checks read their frames as they answer
     assert world.check(atoms, [True, False]) == [1.0, 0.0]
-    cup = world.poses.item("cup")  # the box's middle, 1.2 m along the optical axis from the head
-    assert cup is not None and 0.9 < math.dist(cup[:2], TABLE_STANCE[:2]) < 1.5
+    assert len(stream.frames) == 2  # the buffer filled (each frame read newer than the last)
+    cup = world.poses.item("cup")  # where the stream saw it, placed in the world by the odometry
+    assert cup == pytest.approx(body.to_world(TABLE_STANCE, (1.2, 0.0, 0.8)))
     assert np.allclose(stream.poses[-1].eye, stream.poses[0].eye)  # the camera's pose in the base frame went with each frame
-
 
 
 def test_a_path_from_beside_a_box_goes_round_it():

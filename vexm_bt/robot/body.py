@@ -85,6 +85,17 @@ def solve_arm(target: np.ndarray, pitch: float, roll: float = 0.0, clamp: bool =
     return ArmSolution((yaw, q2, q3, 0.0, q5, roll), error)
 
 
+def grasp_point(q: Sequence[float]) -> np.ndarray:
+    """Where internal joint angles ``q`` put the hand's grasp point (robot base frame): the forward kinematics of
+    :func:`solve_arm` (joint 1 turns the chain, 2 and 3 bend it, 5 pitches the hand; 4 and 6 move no point)."""
+    yaw, q2, q3, _, q5 = (float(a) for a in q[:5])
+    pitch = q2 + q3 + q5
+    r = L1 * math.sin(q2) + L2 * math.sin(q2 + q3) + L_HAND * math.sin(pitch)
+    z = L1 * math.cos(q2) + L2 * math.cos(q2 + q3) + L_HAND * math.cos(pitch)
+    sx, sy, sz = SHOULDER
+    return np.array([sx + r * math.cos(yaw), sy + r * math.sin(yaw), sz + z])
+
+
 def inside_base(xyz_arm: Sequence[float]) -> str | None:
     """Why a point of the arm's frame is inside the robot's own body (None when it is not)."""
     x, y, z = xyz_arm[0] + SHOULDER[0], xyz_arm[1] + SHOULDER[1], xyz_arm[2] + SHOULDER[2]

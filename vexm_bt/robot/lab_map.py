@@ -16,6 +16,7 @@ JSON)::
         zones: [...]                    # where things are put (as supports; the supports when left out)
         inner: null                     # a container's inside: {centre, half, yaw, z0, z1}
         openable: false                 # a lid or a door the robot opens
+        panel: null                     # its panel: {closed: 4 corners [x, y, z], open: 4 corners, half: thickness / 2}
     person: {pose: [x, y, facing], look: [x, y, z]}  # facing: the way they face; optional approach: [x, y, yaw]
 
 Every error names the file and the line (:class:`~vexm_bt.errors.VexmError`).
@@ -27,6 +28,7 @@ import dataclasses
 import math
 from pathlib import Path
 
+import numpy as np
 import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
@@ -68,6 +70,25 @@ class Inner:
 
 
 @dataclasses.dataclass(frozen=True)
+class Panel:
+    """A lid's or door's panel: the four corners of its mid-plane closed and open (world points, in grid order:
+    along its first side, then its second) and its half thickness."""
+
+    closed: tuple[tuple[float, float, float], ...]
+    open: tuple[tuple[float, float, float], ...]
+    half: float
+
+    def samples(self, opened: bool, step: float = 0.03) -> np.ndarray:
+        """Points on the mid-plane, open or closed, about ``step`` apart (vexm_bt/robot/opening_read.py reads them)."""
+        c = np.asarray(self.open if opened else self.closed, dtype=float)
+        n_a = max(2, int(round(float(np.linalg.norm(c[2] - c[0])) / step)) + 1)
+        n_b = max(2, int(round(float(np.linalg.norm(c[1] - c[0])) / step)) + 1)
+        a, b = np.meshgrid(np.linspace(0.0, 1.0, n_a), np.linspace(0.0, 1.0, n_b), indexing="ij")
+        a, b = a.ravel()[:, None], b.ravel()[:, None]
+        return (1 - a) * (1 - b) * c[0] + (1 - a) * b * c[1] + a * (1 - b) * c[2] + a * b * c[3]
+
+
+@dataclasses.dataclass(frozen=True)
 class Landmark:
     name: str
     pose: tuple[float, float, float]
@@ -79,6 +100,7 @@ class Landmark:
     zones: tuple[Region, ...] = ()
     inner: Inner | None = None
     openable: bool = False
+    panel: Panel | None = None
     line: int | None = None
 
     @property
@@ -154,7 +176,7 @@ class LabMap:
 
 
 _LANDMARK_KEYS = {"pose": True, "half": True, "height": True, "approach": True, "look": True, "supports": False,
-                  "zones": False, "inner": False, "openable": False, "kind": False}
+                  "zones": False, "inner": False, "openable": False, "panel": False, "kind": False}
 _PERSON_KEYS = {"pose": True, "look": True, "approach": False, "half": False}
 _TOP_KEYS = {"robot_start": True, "landmarks": True, "person": False}
 _FIX = "see the map format in vexm_bt/robot/lab_map.py"
@@ -235,6 +257,11 @@ class _Reader:
             self.fail(node, f"{where} must be positive half sizes")
         return hx, hy
 
+    def corners(self, node: Node, where: str) -> tuple[tuple[float, float, float], ...]:
+        if not isinstance(node, SequenceNode) or len(node.value) != 4:
+            self.fail(node, f"{where} must be a list of 4 corners [x, y, z]", fix="write [[x, y, z], [x, y, z], [x, y, z], [x, y, z]]")
+        return tuple(self.numbers(v, f"{where}[{i}]", 3) for i, v in enumerate(node.value))
+
     def boolean(self, node: Node, where: str) -> bool:
         if isinstance(node, ScalarNode) and node.tag == "tag:yaml.org,2002:bool":
             return bool(yaml.safe_load(node.value))
@@ -264,6 +291,11 @@ class _Reader:
                           self.number(im["z0"], f"{where}.inner.z0"), self.number(im["z1"], f"{where}.inner.z1"))
             if inner.z1 <= inner.z0:
                 self.fail(m["inner"], f"{where}.inner needs z1 above z0")
+        panel = None
+        if "panel" in m and not self.is_null(m["panel"]):
+            pm = self.mapping(m["panel"], f"{where}.panel", {"closed": True, "open": True, "half": True})
+            closed, opened = (self.corners(pm[k], f"{where}.panel.{k}") for k in ("closed", "open"))
+            panel = Panel(closed, opened, self.number(pm["half"], f"{where}.panel.half"))
         height = self.number(m["height"], f"{where}.height")
         if height < 0:
             self.fail(m["height"], f"{where}.height must not be negative")
@@ -278,6 +310,7 @@ class _Reader:
             zones=self.regions(m["zones"], f"{where}.zones") if "zones" in m else (),
             inner=inner,
             openable=self.boolean(m["openable"], f"{where}.openable") if "openable" in m else False,
+            panel=panel,
             line=(key or node).start_mark.line + 1,
         )
 

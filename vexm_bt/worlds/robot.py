@@ -2,9 +2,11 @@
 
 ``checks="oracle"`` answers from the backend's ground truth (the truth topic of an emulated
 robot); each check first waits for a percept newer than the last action (a goal: RUNNING
-meanwhile). ``checks="vision"`` answers from the visual stream on the camera's frames
-(:mod:`vexm_bt.robot.vision`: each check fills the frame buffer first), which also gives the
-skills the poses of what it detects. The search is the scripted scan through the head and the base.
+meanwhile). ``checks="vision"`` answers from the visual stream on the camera's frames, by the sim
+world's own vision checks (:mod:`vexm_bt.worlds.sim_vision`) over this robot's drivers, arm kinematics
+and map (:class:`~vexm_bt.worlds.check_rig.RobotCheckRig`); where they last saw the items, the person
+and the person's hand are the poses the skills go to. The search is the scripted scan through the head
+and the base.
 
 Where the backend injects faults and tells of them (``fault_feed``, :mod:`vexm_bt.robot.faults`),
 each action ends once its faults are in, and they are drained as the sim world's are; with oracle
@@ -17,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 from vexm_bt.atoms import Atom
 from vexm_bt.drivers.goals import GoalHandle
@@ -24,7 +27,7 @@ from vexm_bt.errors import VexmError
 from vexm_bt.planning.steps import Step
 from vexm_bt.records import FaultRecord, SearchHandle
 from vexm_bt.robot.faults import FaultFeed, Settled
-from vexm_bt.robot.poses import Poses, TruthPerception
+from vexm_bt.robot.poses import Perception, Poses, TruthPerception
 from vexm_bt.robot.rig import RobotRig
 from vexm_bt.robot.search import FreshView, RobotScan
 from vexm_bt.robot.skills import Robot, start_skill
@@ -33,6 +36,23 @@ from vexm_bt.worlds.base import World
 CHECKS = ("vision", "oracle")
 SEARCHES = ("scan",)
 STATIC = (Atom("hashand", ("robot", "robothand")), Atom("hashand", ("person", "hand")))
+
+
+class SeenPerception(Perception):
+    """Where the vision checks last saw each thing (world points): the items, the person and the person's hand
+    (their body's place where the hand was not seen); no atoms (those are the checks' business)."""
+
+    def __init__(self, checks):
+        self.checks = checks
+
+    def pose(self, name: str):
+        c = self.checks
+        if name in ("person", "hand"):
+            return c.located.get(name, c.located.get("person"))
+        return c.seen.get(name)
+
+    def stamp(self) -> float | None:
+        return self.checks.located_at
 
 
 class RobotWorld(World):
@@ -52,6 +72,7 @@ class RobotWorld(World):
         self.fault_feed = fault_feed
         self._step = ""  # the step acting now: the faults drained at its end are its
         self.vision = None
+        devices = rig.devices
         if checks == "vision":
             if rig.devices.camera is None:
                 raise VexmError("vision checks need a camera, and this robot file names none", source=rig.source or None,
@@ -60,17 +81,20 @@ class RobotWorld(World):
                 from vexm_bt.vision.stream import VisualStream
 
                 stream = VisualStream(models_dir, buffer=buffer, threads=1)
-            from vexm_bt.robot.vision import VisionChecks
+            from vexm_bt.worlds.check_rig import HandRecord, RobotCheckRig
+            from vexm_bt.worlds.sim_vision import VisionChecks
 
-            self.vision = VisionChecks(stream, rig.devices.camera, rig.devices.head, rig.localizer)
-            self.perception = self.vision.poses
+            hand = HandRecord(rig.devices.arm, rig.localizer)  # where the fingers closed and opened, for the checks
+            devices = dataclasses.replace(rig.devices, arm=hand)
+            self.vision = VisionChecks(RobotCheckRig(rig, hand, lambda name: self.poses.look_point(name)), stream)
+            self.perception = SeenPerception(self.vision)
         else:
             if rig.truth is None:
                 raise VexmError("oracle checks need the backend's ground truth, and this robot file names no truth topic",
                                 source=rig.source or None, fix="add 'truth: {host, port, topic}' (an emulated robot), or check with vision")
             self.perception = TruthPerception(rig.truth)
         self.poses = poses or Poses(rig.map, self.perception)
-        self.robot = Robot(rig.devices, rig.localizer, self.poses)
+        self.robot = Robot(devices, rig.localizer, self.poses)
 
     @property
     def search_policy(self) -> str:
@@ -84,7 +108,7 @@ class RobotWorld(World):
     # ------------------------------------------------------------ acting
     def start(self, step: Step) -> GoalHandle:
         if self.vision is not None:
-            self.vision.new_state()
+            self.vision.new_state(step.args)
         self._step = step.name
         handle = start_skill(self.robot, step.name, step.action, step.args)
         if self.fault_feed is None:
@@ -98,19 +122,22 @@ class RobotWorld(World):
         return super().drain_faults()
 
     def search(self, target: str, budget: int) -> SearchHandle:
-        # the stream reads a new frame for each look itself: any time is a fresh view
-        stamp = (lambda: time.monotonic()) if self.vision is not None else self.perception.stamp
+        # a look waits for a truth message newer than the last move; the vision checks read newer frames themselves
+        stamp = time.monotonic if self.vision is not None else self.perception.stamp
         return RobotScan(self.robot, target, budget, self.perceive_about, self._seen, stamp)
 
     # ------------------------------------------------------------ looking
     def look(self, atoms: Sequence[Atom], expected: Sequence[bool]) -> GoalHandle | None:
         if self.vision is not None:
-            return self.vision.look(atoms)
+            return None  # the vision checks read new frames, and turn the head, as they answer
         return FreshView(self.perception.stamp)
 
-    def sense(self, atoms: Sequence[Atom]) -> list[float]:
+    def check(self, atoms: Sequence[Atom], expected: Sequence[bool]) -> list[float]:
+        return self.sense(atoms, expected)
+
+    def sense(self, atoms: Sequence[Atom], expected: Sequence[bool] | None = None) -> list[float]:
         if self.vision is not None:
-            out = self.vision.sense(atoms)
+            out = self.vision.sense(atoms, expected)
             if any(a == Atom("found", ("robot", "person")) and p >= 0.5 for a, p in zip(atoms, out)):
                 self.poses.see_person()
             return out
@@ -129,7 +156,7 @@ class RobotWorld(World):
 
     def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
         if self.vision is not None:
-            return {a: p for a, p in self.vision.last.items() if set(names) & set(a.args)}
+            return self.vision.perceive_about(names)
         self._relocalize()
         wanted = set(names)
         return {a: 1.0 for a in (self.perception.atoms() or ()) if wanted & set(a.args)}
@@ -150,6 +177,14 @@ class RobotWorld(World):
             out.add(Atom("armstowed", ("robot",)))
         out |= set(self.perception.atoms() or ())
         return {a for a in out if known is None or known(a)}
+
+    def record_to(self, folder) -> None:
+        if self.vision is not None and folder is not None:
+            self.vision.map_dir = Path(folder) / "mental_maps"
+
+    def last_channel(self):
+        """The channel of the last vision check (None with oracle checks or before any)."""
+        return self.vision.last if self.vision is not None else None
 
     def health(self) -> str | None:
         return self.rig.health()

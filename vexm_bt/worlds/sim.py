@@ -92,9 +92,10 @@ class SimWorld(World):
         self.checks = checks
         self.vision = None
         if vision is not None:
+            from vexm_bt.worlds.check_rig import SimCheckRig
             from vexm_bt.worlds.sim_vision import VisionChecks
 
-            self.vision = VisionChecks(self.lab, vision)
+            self.vision = VisionChecks(SimCheckRig(self.lab), vision)
         self._initial = self.truth.state()
         self.perceives_all = self.vision is None  # the stream reports what is in view: the rest is unknown
         # called with the atoms of each check or search look before it is answered (the task-view dataset records there)

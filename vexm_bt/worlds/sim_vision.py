@@ -18,12 +18,14 @@ robot's map, its odometry, its arm and what the stream saw).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Collection, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from vexm_bt.atoms import Atom
+from vexm_bt.errors import VexmError
 from vexm_bt.planning.vocabulary import lab as vocabulary
 from vexm_bt.robot import place
 from vexm_bt.robot.map_reads import INNER_MARGIN, base_points, distance_to, lying_inside, rests_on, share_in_box
@@ -47,6 +49,7 @@ GRASP_REACH = 0.25  # m: an item last seen this close to where the fingers close
 DEPTH_RANGE = (XTION.min_depth, XTION.max_depth)  # m: what the depth sensor reads; nearer or further reads nothing
 PERSON_TALLEST = 2.0  # m: a person filling the image's height is within PERSON_TALLEST * fy / height of the camera
 PERSON_HAND = 0.07  # m: the width of a hand, so that a hand's box this wide at the sensor's far limit is none
+HAND_REACH = 0.8  # m from where a person stands that their hand can be
 ITEM_WIDTH = 0.04  # m: the least width of a held item (a screwdriver's handle), likewise
 NO_DEPTH = 0.5  # the share of a box's centre without depth from which the object is nearer than the sensor reads
 DROP_REACH = 0.2  # m from where the fingers opened over a container that what they let go of lands (it tips, it rolls)
@@ -55,10 +58,11 @@ LYING_P = 0.8  # what that depth says of the item let go lying there: something 
 
 
 class VisionChecks:
-    """The stream over a sim lab's camera."""
+    """The stream over a robot's camera: ``rig`` is a check rig (vexm_bt/worlds/check_rig.py), the simulated lab's
+    or a robot's."""
 
-    def __init__(self, lab, stream: VisualStream):
-        self.lab = lab
+    def __init__(self, rig, stream: VisualStream):
+        self.rig = rig
         self.stream = stream
         self.last: Channel | None = None
         self.map_dir: Path | None = None  # where mental maps go (the run folder's mental_maps/), None: nowhere
@@ -69,21 +73,18 @@ class VisionChecks:
         self.let_go: str | None = None  # the item the hand held when the fingers last opened
         self.let_go_seen: np.ndarray | None = None  # where the stream saw it since (world point), None: not seen
         self.acting_on: tuple[str, ...] = ()  # the arguments of the step acting now
-        # the robot's map of the lab: the fixed landmarks' footprints (the person moves: pixels find them)
-        self.footprints = {n: prop.rect for n, prop in lab.scene.layout.props.items() if n not in ("person", "floor")}
-        # the map's container insides (world boxes), and its fixed furniture as the search environment's boxes
-        self.insides = [inner for p in lab.scene.layout.props.values() if (inner := p.inner()) is not None]
-        self._furniture = None  # built at the first search
-        # the map's lids and doors: where the panel lies closed and open (world points) and its half thickness
-        self.panels = {}
-        for n, prop in lab.scene.layout.props.items():
-            closed, half = prop.lid_samples(0.0)
-            if len(closed):
-                self.panels[n] = (closed, prop.lid_samples(1.0)[0], half)
-        if stream is not None:  # the arm's joints say where the robot's own hand is (the sim's body is its kinematics)
-            body = lab.scene.robot
-            stream.own_hand = lambda: body.to_base(body.tcp())
-            stream.own_hand_empty = lambda: lab.rig.arm.state().holds_nothing  # and its fingers whether it holds nothing
+        self.located: dict[str, np.ndarray] = {}  # the person and their hand: world points where last seen
+        self.located_at: float | None = None  # when anything was last seen (time.monotonic())
+        # the robot's map of the lab: the fixed landmarks' footprints (the person moves: pixels find them), the
+        # container insides (world boxes), the lids' and doors' panels closed and open (world points, half thickness)
+        self.map = rig.map
+        self.footprints = self.map.footprints
+        self.insides = self.map.insides
+        self.panels = self.map.panels
+        self._furniture = None  # the fixed furniture as the search environment's boxes, built at the first search
+        if stream is not None:  # the arm's joints say where the robot's own hand is (its kinematics)
+            stream.own_hand = rig.own_hand
+            stream.own_hand_empty = lambda: rig.arm_state().holds_nothing  # and its fingers whether it holds nothing
 
     def _write_map(self, tag: str) -> None:
         """A mental map of the last channel: written for failing checks and search steps, the moments worth seeing."""
@@ -104,14 +105,14 @@ class VisionChecks:
         self.acting_on = tuple(acting_on)
 
     def _pose(self) -> CameraPose:
-        k = self.lab.rig.camera.model.intrinsics
-        eye, fwd, up = self.lab.scene.robot.camera_in_base()
+        k = self.rig.intrinsics()
+        eye, fwd, up = self.rig.camera_in_base()
         return CameraPose(k.fx, k.fy, k.cx, k.cy, eye, fwd, up)
 
     def _capture(self, frames: int) -> None:
         pose = self._pose()
         for _ in range(frames):
-            shot = self.lab.rig.camera.read()
+            shot = self.rig.read_frame()
             self.stream.push(shot.rgb, shot.depth, pose)
 
     def _fill(self) -> None:
@@ -131,32 +132,39 @@ class VisionChecks:
         """Where each item in view is, in the world: the centre of its back-projected points, by the odometry."""
         if perception is None:
             return
-        body = self.lab.scene.robot
+        rig = self.rig
         for name, obj in perception.objects.items():
             if name not in LANDMARKS and name not in ("robothand", "hand") and obj.prob >= 0.5 and obj.geometry.has_points:
-                self.seen[name] = body.to_world(np.median(obj.geometry.points, axis=0))
+                self.seen[name] = rig.to_world(np.median(obj.geometry.points, axis=0))
                 self.seen_p[name] = obj.prob
                 if name == self.let_go:
                     self.let_go_seen = self.seen[name]
+        # the person (the surest reading of where they stand) and their hand, for the skills that go to them: the
+        # hand by the ray reading of _point_towards (held out to the robot it is often nearer than the sensor
+        # reads), and only within HAND_REACH of the person seen with it (the robot's own hand read as a person's
+        # put it 2.8 m from them, at the table)
+        prob, points = self._person_points(perception)
+        if prob >= 0.5 and points:
+            self.located["person"] = rig.to_world(points[0])
+            hand = perception.objects.get("hand")
+            point = _point_towards(perception.pose, hand, points[0], PERSON_HAND) if hand is not None and hand.prob >= 0.5 else None
+            if point is not None and float(np.hypot(*(point - points[0])[:2])) <= HAND_REACH:
+                self.located["hand"] = rig.to_world(point)
+        self.located_at = time.monotonic()
 
     def _look_point(self, focus: str, atoms: Sequence[Atom]) -> np.ndarray | None:
-        body = self.lab.scene.robot
         if focus == "robothand":
-            return body.tcp()
+            return self.rig.tcp()
         if focus in self.seen:
             return self.seen[focus]
         if focus not in LANDMARKS:  # an item never seen: look at what the check puts it on or in
             support = support_of(focus, atoms)
-            return None if support is None else self.lab.look_point(support)
-        return self.lab.look_point(focus)
+            return None if support is None else self.rig.look_point(support)
+        return self.rig.look_point(focus)
 
     def _move_head(self, pan: float, tilt: float) -> None:
-        """Through the pan-tilt driver, polled to the end (each poll is a slice of simulated time)."""
-        goal = self.lab.rig.head.move_to(pan, tilt)
-        for _ in range(1000):
-            if goal.poll().done:
-                break
-        self.lab.scene.sync()
+        """Through the pan-tilt driver, to the end of the move."""
+        self.rig.move_head(pan, tilt)
 
     def _aim(self, focus: str, atoms: Sequence[Atom]) -> bool:
         """Point the head at ``focus`` (see :meth:`_look_point`); False when the robot does not know where that
@@ -166,11 +174,10 @@ class VisionChecks:
 
     def _turn_to(self, point: np.ndarray) -> bool:
         """Point the head at a world point, within its limits; False where it already points there."""
-        body = self.lab.scene.robot
-        lim = self.lab.rig.head.limits
-        pan, tilt = body.head_angles_to(point)
+        lim = self.rig.head_limits
+        pan, tilt = self.rig.head_angles_to(point)
         pan, tilt = float(np.clip(pan, lim.pan_min, lim.pan_max)), float(np.clip(tilt, lim.tilt_min, lim.tilt_max))
-        old_pan, old_tilt = body.head()
+        old_pan, old_tilt = self.rig.head()
         if abs(pan - old_pan) < AIM_TOLERANCE and abs(tilt - old_tilt) < AIM_TOLERANCE:
             return False
         self._move_head(pan, tilt)
@@ -195,8 +202,8 @@ class VisionChecks:
             wanted = expected is None or expected[k]
             if focus is not None and wanted and values.get(atom, 0.0) < 0.5 and not place.answers(atom, self.footprints):
                 groups.setdefault(focus, []).append(atom)
-        body = self.lab.scene.robot
-        back_to = body.head()
+        head = self.rig.head
+        back_to = head()
         try:
             for focus, group in groups.items():
                 if self._aim(focus, atoms):
@@ -204,10 +211,10 @@ class VisionChecks:
                     values.update(channel.V)
                     self._read_beyond_the_stream(group, group, atoms, channel.perception, values)
                     if any(a.predicate == "found" and values.get(a, 0.0) >= 0.5 for a in group):
-                        back_to = body.head()  # the action that follows works on the item where it was found
+                        back_to = head()  # the action that follows works on the item where it was found
             self._look_below_the_hand_over(atoms, expected, values)
         finally:
-            if max(abs(a - b) for a, b in zip(body.head(), back_to)) > 1e-6:
+            if max(abs(a - b) for a, b in zip(head(), back_to)) > 1e-6:
                 self._move_head(*back_to)
         self.last = Channel(tuple(atoms), first.F, values, first.perception, first.timings_ms)
         return self.last
@@ -217,7 +224,7 @@ class VisionChecks:
         """Holding(person, x), for the item the fingers let go of, no higher than 1 - p(x seen lying on the floor
         below where they opened). The crop at the gripper read the person's hand holding at 1.0 after the spray
         bottle had slipped from it, and nothing else sees the hand then; a dropped item lies below."""
-        opened_at = self.lab.rig.arm.opened_at
+        opened_at = self.rig.opened_at
         held = [a for k, a in enumerate(atoms) if a.predicate == "holding" and a.args == ("person", self.let_go)
                 and (expected is None or expected[k]) and values.get(a, 0.0) >= 0.5]
         if not held or opened_at is None:
@@ -258,11 +265,11 @@ class VisionChecks:
         if latest is None:
             return
         depth, camera = latest
-        odo = self.lab.rig.base.odometry()
+        pose = self.rig.odometry()
         for atom in atoms:
             if atom.predicate == "clear" and atom.args[0] in self.panels:
                 closed, opened, half = self.panels[atom.args[0]]
-                p = open_probability(opened, closed, half, depth, camera, (odo.x, odo.y, odo.theta), DEPTH_RANGE)
+                p = open_probability(opened, closed, half, depth, camera, pose, DEPTH_RANGE)
                 if p is not None:
                     values[atom] = p
 
@@ -275,20 +282,19 @@ class VisionChecks:
         On for an item whose box lies at the robot's hand (see :meth:`_at_robot_hand`)."""
         if perception is None:
             return
-        odo = self.lab.rig.base.odometry()
-        pose = (odo.x, odo.y, odo.theta)
+        pose = self.rig.odometry()
         for atom in atoms:
             if atom.predicate not in ("inside", "on") or len(atom.args) != 2:
                 continue
             item, where = atom.args
-            obj, prop = perception.objects.get(item), self.lab.scene.layout.props.get(where)
-            if obj is None or prop is None or not obj.geometry.has_points:
+            obj = perception.objects.get(item)
+            if obj is None or not self.map.has(where) or not obj.geometry.has_points:
                 continue
             if atom.predicate == "inside":
-                inner = prop.inner()
+                inner = self.map.inner(where)
                 agrees = inner is not None and share_in_box(obj.geometry.points, pose, *inner) >= 0.5
             else:
-                agrees = self._rests_on(atom, obj, prop, pose, perception)
+                agrees = self._rests_on(atom, obj, where, pose, perception)
             if agrees:
                 values[atom] = max(values.get(atom, 0.0), obj.prob)
         for atom in atoms:
@@ -305,9 +311,8 @@ class VisionChecks:
         where it is (see :func:`_seen_in`). Where the detector saw nothing there, the depth may: MIN_LYING pixels
         of something lying on the inside's floor within DROP_REACH of where the fingers opened (a hammer at the
         image's edge in the toolbox, its box missed) say LYING_P."""
-        prop = self.lab.scene.layout.props.get(container)
-        inner = prop.inner() if prop is not None else None
-        opened_at = self.lab.rig.arm.opened_at
+        inner = self.map.inner(container) if self.map.has(container) else None
+        opened_at = self.rig.opened_at
         if perception is None or inner is None or opened_at is None:
             return 0.0
         if not inner[0].contains(float(opened_at[0]), float(opened_at[1])):
@@ -329,7 +334,7 @@ class VisionChecks:
 
     def _note_grasp(self) -> None:
         """Which item the fingers closed on, once per closing (see :meth:`_held_values`)."""
-        closed_at = self.lab.rig.arm.closed_at
+        closed_at = self.rig.closed_at
         if closed_at is None:
             if self.in_hand is not None:
                 self.let_go, self.let_go_seen = self.in_hand[1], None
@@ -361,7 +366,7 @@ class VisionChecks:
         On(x, s) no higher than the rest: the network read a screwdriver held in front of the shelf on it at
         0.9, and the hand free at 0.87. Otherwise only ever raised."""
         item = self.in_hand[1] if self.in_hand is not None else None
-        arm = self.lab.rig.arm.state()
+        arm = self.rig.arm_state()
         if arm.holds_nothing:  # the arm's word on its own hand, in view or not
             for atom in atoms:
                 if atom == Atom("free", ("robot", "robothand")):
@@ -397,12 +402,11 @@ class VisionChecks:
         open: it did not fall, so the hand it was given to holds it. After a second hand-over the crop read the
         person's hand at the gripper empty (hands 0.09) with the spray bottle seen in it at 0.91, too near for the
         depth sensor; a dropped item lies below (:meth:`_look_below_the_hand_over` reads there)."""
-        opened_at = self.lab.rig.arm.opened_at
+        opened_at = self.rig.opened_at
         obj = perception.objects.get(self.let_go) if perception is not None and self.let_go is not None else None
         if obj is None or opened_at is None or not arm.holds_nothing:
             return 0.0
-        odo = self.lab.rig.base.odometry()
-        target = base_points(np.asarray(opened_at, dtype=float)[None, :], (odo.x, odo.y, odo.theta))[0]
+        target = base_points(np.asarray(opened_at, dtype=float)[None, :], self.rig.odometry())[0]
         point = _point_towards(perception.pose, obj, target, ITEM_WIDTH)
         return obj.prob if point is not None and float(np.linalg.norm(point - target)) <= place.HANDS_CLOSE else 0.0
 
@@ -496,10 +500,10 @@ class VisionChecks:
                 if inside:
                     values[atom] = min(values.get(atom, 1.0), 1.0 - max(inside))
 
-    def _rests_on(self, atom: Atom, obj, prop, pose, perception) -> bool:
-        """Whether the points of the item of ``atom`` (on(item, prop)) rest on one of the prop's supports, the
-        item neither in a container nor at the robot's hand."""
-        return (rests_on(obj.geometry.points, pose, prop.supports()) and not self._in_a_container(obj, pose)
+    def _rests_on(self, atom: Atom, obj, where: str, pose, perception) -> bool:
+        """Whether the points of the item of ``atom`` (on(item, where)) rest on one of the map's supports of ``where``,
+        the item neither in a container nor at the robot's hand."""
+        return (rests_on(obj.geometry.points, pose, self.map.supports(where)) and not self._in_a_container(obj, pose)
                 and not self._at_robot_hand(atom.args[0], perception))
 
     def _in_a_container(self, obj, pose) -> bool:
@@ -511,8 +515,7 @@ class VisionChecks:
         reach makes the floor close too: picking it up needs no approach), the ground truth's rule. Not the
         relation network's CloseTo(robot, floor): the floor is in every view, and its 0.95 at a shelf with the
         dropped item 2 m away planned a grasp from there that could not reach."""
-        odo = self.lab.rig.base.odometry()
-        pose = (odo.x, odo.y, odo.theta)
+        pose = self.rig.odometry()
         out = {}
         for atom in atoms:
             if place.answers(atom, self.footprints):
@@ -523,15 +526,14 @@ class VisionChecks:
         return out
 
     def _item_on_floor_within_reach(self, perception, pose) -> float:
-        floor = self.lab.scene.layout.props.get("floor")
-        if perception is None or floor is None:
+        if perception is None or not self.map.has("floor"):
             return 0.0
         best = 0.0
         for name, obj in perception.objects.items():
             if name in LANDMARKS or name in ("robothand", "hand") or not obj.geometry.has_points:
                 continue
             if (distance_to(obj.geometry.points, pose, pose[:2]) <= place.FLOOR_REACH
-                    and self._rests_on(Atom("on", (name, "floor")), obj, floor, pose, perception)):
+                    and self._rests_on(Atom("on", (name, "floor")), obj, "floor", pose, perception)):
                 best = max(best, obj.prob)
         return best
 
@@ -562,18 +564,21 @@ class VisionChecks:
         from vexm_bt.search.camera import BoxSet, CameraModel, look
         from vexm_bt.vision.mental_map import CLASSES, Detection, Relation, render_mental_map
 
+        if self.rig.layout is None:
+            raise VexmError("the learned search's map needs the lab's layout, which only the simulator has",
+                            fix="search with the scan (--search scan)")
         self._fill()
         perception = self.stream.perceive()
         if self._furniture is None:
             from vexm_bt.search.scene import build_scene
 
-            box_scene = build_scene(self.lab.scene.layout)
+            box_scene = build_scene(self.rig.layout)
             fixed = {n: t for n, t in box_scene.things.items() if n in self.footprints}
             self._furniture = (BoxSet.of(fixed), CameraModel(), box_scene.floor_extent)
         boxes, camera, floor = self._furniture
-        odo, head = self.lab.rig.base.odometry(), self.lab.rig.head.state()
+        (x, y, yaw), (pan, tilt) = self.rig.odometry(), self.rig.head()
         dets, names = [], []
-        for seen in look(boxes, camera, odo.x, odo.y, odo.theta, head.pan, head.tilt, floor):
+        for seen in look(boxes, camera, x, y, yaw, pan, tilt, floor):
             if seen.pixels >= min_pixels and (seen.name in CLASSES or seen.name == "floor"):
                 dets.append(Detection(seen.name, seen.box, 1.0, seen.patch if seen.patch is not None else seen.depth))
                 names.append(seen.name)

@@ -1,0 +1,137 @@
+"""The vision checks on the robot (vexm_bt/worlds/check_rig.py): frames read newer than the last (and than a head
+move), the grasp point where the fingers were told to close and to open, and the poses the skills go to."""
+
+from __future__ import annotations
+
+import math
+import types
+
+import numpy as np
+import pytest
+
+from vexm_bt.drivers.base import ArmState, Frame, Intrinsics, PanTiltState
+from vexm_bt.drivers.goals import DoneGoal
+from vexm_bt.errors import DriverError
+from vexm_bt.robot import body as rb
+from vexm_bt.robot.lab_map import LabMap, Landmark, Panel
+from vexm_bt.worlds import check_rig
+from vexm_bt.worlds.check_rig import CheckMap, HandRecord, RobotCheckRig
+from vexm_bt.worlds.robot import SeenPerception
+
+
+class Camera:
+    def __init__(self):
+        self.stamp = 100.0  # the camera's clock
+        self.reads = 0
+
+    def read(self) -> Frame:
+        self.reads += 1
+        return Frame(np.zeros((4, 4, 3), np.uint8), np.zeros((4, 4), np.float32), Intrinsics(4, 4, 2, 2, 2, 2), self.stamp)
+
+
+class TickingCamera(Camera):
+    """A new frame every third read."""
+
+    def read(self) -> Frame:
+        frame = super().read()
+        if self.reads % 3 == 0:
+            self.stamp += 0.033
+        return frame
+
+
+class Arm:
+    def __init__(self, joints):
+        self.joints, self.commands = joints, []
+
+    def state(self) -> ArmState:
+        return ArmState(rb.to_jaco(self.joints), False)
+
+    def set_hand(self, closed: bool):
+        self.commands.append(closed)
+        return DoneGoal("hand")
+
+
+class Head:
+    limits = types.SimpleNamespace(pan_min=-2.7, pan_max=2.7, tilt_min=-0.82, tilt_max=0.54)
+
+    def __init__(self):
+        self.pan, self.tilt = 0.0, -0.5
+
+    def state(self):
+        return PanTiltState(self.pan, self.tilt)
+
+    def move_to(self, pan, tilt):
+        self.pan, self.tilt = pan, tilt
+        return DoneGoal("head")
+
+
+def robot_rig(camera, joints=rb.STOW, pose=(1.0, 2.0, math.pi / 2)):
+    where = types.SimpleNamespace(pose=lambda: pose)
+    table = Landmark("table", (3.0, 2.0, 0.0), (0.5, 0.3), 0.75, (2.2, 2.0, 0.0), (3.0, 2.0, 0.75))
+    rig = types.SimpleNamespace(devices=types.SimpleNamespace(camera=camera, head=Head(), arm=Arm(joints)),
+                                localizer=where, map=LabMap((0.0, 0.0, 0.0), {"table": table}, None))
+    hand = HandRecord(rig.devices.arm, where)
+    return RobotCheckRig(rig, hand, lambda name: None), hand
+
+
+def test_grasp_point_is_the_inverse_of_solve_arm():
+    for target, pitch in (((0.6, -0.1, 0.8), math.pi), ((0.5, 0.2, 0.6), math.pi / 2), ((0.7, -0.3, 1.0), 2.3)):
+        sol = rb.solve_arm(np.array(target), pitch)
+        assert sol is not None
+        assert rb.grasp_point(sol.joints) == pytest.approx(target, abs=1e-9)
+
+
+def test_a_read_gives_a_frame_newer_than_the_last_and_after_a_head_move_newer_still():
+    camera = TickingCamera()
+    rig, _ = robot_rig(camera)
+    first = rig.read_frame()
+    second = rig.read_frame()
+    assert second.stamp > first.stamp  # the same frame is never read twice
+    rig.move_head(0.3, -0.2)
+    before = camera.stamp
+    third = rig.read_frame()
+    assert third.stamp > before  # the first new frame after the move is passed over: it may show the move
+    assert rig.head() == (0.3, -0.2)
+
+
+def test_a_camera_that_gives_no_new_frame_stops_the_look(monkeypatch):
+    monkeypatch.setattr(check_rig, "FRAME_TIMEOUT", 0.05)
+    rig, _ = robot_rig(Camera())
+    rig.read_frame()
+    with pytest.raises(DriverError, match="no new frame"):
+        rig.read_frame()
+
+
+def test_the_hand_record_notes_where_the_fingers_were_told_to_close_and_to_open():
+    pose = (1.0, 2.0, math.pi / 2)
+    sol = rb.solve_arm(np.array((0.6, 0.0, 0.8)), math.pi)
+    rig, hand = robot_rig(Camera(), sol.joints, pose)
+    hand.set_hand(True)
+    assert hand.closed_at == pytest.approx(rb.to_world(pose, (0.6, 0.0, 0.8)))  # the world point, by the odometry
+    assert hand.opened_at is None and hand._arm.commands == [True]
+    hand.set_hand(False)
+    assert hand.closed_at is None and hand.opened_at == pytest.approx(rb.to_world(pose, (0.6, 0.0, 0.8)))
+    assert rig.own_hand() == pytest.approx((0.6, 0.0, 0.8))
+    assert rig.tcp() == pytest.approx(rb.to_world(pose, (0.6, 0.0, 0.8)))
+
+
+def test_the_checks_map_from_a_map_file():
+    corners = ((0.0, 0.0, 0.3), (0.0, 0.3, 0.3), (0.6, 0.0, 0.3), (0.6, 0.3, 0.3))
+    lid = Panel(corners, tuple((x, y, z + 0.3) for x, y, z in corners), 0.01)
+    box = Landmark("toolbox", (0.3, 0.15, 0.0), (0.3, 0.15), 0.3, None, (0.3, 0.15, 0.3), panel=lid)
+    floor = Landmark("floor", (0.0, 0.0, 0.0), (3.0, 3.0), 0.0, None, (0.0, 0.0, 0.0))
+    m = CheckMap.of_lab_map(LabMap((0.0, 0.0, 0.0), {"toolbox": box, "floor": floor}, None))
+    assert set(m.footprints) == {"toolbox"} and m.has("floor") and m.inner("toolbox") is None
+    closed, opened, half = m.panels["toolbox"]
+    assert closed.shape == (21 * 11, 3) and half == 0.01  # 3 cm apart over 0.6 x 0.3 m
+    assert closed[:, 2] == pytest.approx(0.3) and opened[:, 2] == pytest.approx(0.6)
+
+
+def test_the_skills_go_where_the_checks_last_saw_things():
+    checks = types.SimpleNamespace(seen={"cup": np.array([1.0, 2.0, 0.8])}, located={"person": np.array([3.0, 0.0, 1.0])},
+                                   located_at=5.0)
+    seen = SeenPerception(checks)
+    assert seen.pose("cup") == pytest.approx((1.0, 2.0, 0.8)) and seen.pose("hammer") is None
+    assert seen.pose("hand") == pytest.approx((3.0, 0.0, 1.0))  # the hand not seen: where the person is
+    checks.located["hand"] = np.array([2.8, 0.1, 1.1])
+    assert seen.pose("hand") == pytest.approx((2.8, 0.1, 1.1)) and seen.stamp() == 5.0

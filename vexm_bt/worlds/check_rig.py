@@ -1,0 +1,246 @@
+"""What the vision checks use of a robot, so that one implementation answers them in the sim and on the robot.
+
+:class:`~vexm_bt.worlds.sim_vision.VisionChecks` reads the camera's frames, turns the head, and reads the
+base's odometry, the arm's joints and fingers and the lab's map. A *check rig* gives it those:
+
+* :class:`SimCheckRig`: the simulated lab's drivers, its body's kinematics and its layout (exact);
+* :class:`RobotCheckRig`: a robot's drivers (:class:`~vexm_bt.robot.rig.RobotRig`), the arm's forward
+  kinematics (:func:`vexm_bt.robot.body.grasp_point`) and the robot's map file (docs/robot-map.md). The
+  camera gives frames at its own rate: a read waits for one newer than the last it gave; a head move is
+  polled to its end (both block the tick, bounded by their timeouts).
+
+:class:`CheckMap` is the part of the map the checks read: fixed footprints, container insides, supports
+and the lid and door panels.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from vexm_bt.drivers.base import Arm, ArmState, Frame, Intrinsics
+from vexm_bt.drivers.goals import GoalHandle
+from vexm_bt.errors import DriverError
+from vexm_bt.robot import body as rb
+from vexm_bt.robot.head import camera_pose
+from vexm_bt.robot.lab_map import LabMap
+
+FRAME_TIMEOUT = 3.0  # s for the camera to give a frame newer than the last one read
+HEAD_TIMEOUT = 10.0  # s for the head to reach a look
+PANEL_STEP = 0.03  # m between the points sampled on a panel (as the simulator samples its own)
+
+
+@dataclasses.dataclass
+class CheckMap:
+    """The lab's map as the checks read it. ``landmarks``: name -> (supports, inner) where each support has ``rect``
+    and ``z`` and ``inner`` is (rect, z0, z1) or None."""
+
+    footprints: dict  # fixed landmarks' footprints (not the person, who moves, nor the floor)
+    landmarks: dict
+    panels: dict  # name -> (closed points, open points, half thickness) of a lid or door
+
+    def has(self, name: str) -> bool:
+        return name in self.landmarks
+
+    def supports(self, name: str):
+        return self.landmarks[name][0]
+
+    def inner(self, name: str):
+        return self.landmarks[name][1]
+
+    @property
+    def insides(self) -> list:
+        return [inner for _, inner in self.landmarks.values() if inner is not None]
+
+    @classmethod
+    def of_layout(cls, layout) -> CheckMap:
+        """The simulator's layout, exactly."""
+        props = layout.props
+        panels = {}
+        for n, prop in props.items():
+            closed, half = prop.lid_samples(0.0)
+            if len(closed):
+                panels[n] = (closed, prop.lid_samples(1.0)[0], half)
+        return cls({n: p.rect for n, p in props.items() if n not in ("person", "floor")},
+                   {n: (p.supports(), p.inner()) for n, p in props.items()}, panels)
+
+    @classmethod
+    def of_lab_map(cls, lab_map: LabMap) -> CheckMap:
+        """A robot's map file."""
+        marks = lab_map.landmarks
+        inner = {n: (lm.inner.rect, lm.inner.z0, lm.inner.z1) if lm.inner is not None else None for n, lm in marks.items()}
+        panels = {n: (lm.panel.samples(False, PANEL_STEP), lm.panel.samples(True, PANEL_STEP), lm.panel.half)
+                  for n, lm in marks.items() if lm.panel is not None}
+        return cls({n: lm.rect for n, lm in marks.items() if n != "floor"},
+                   {n: (lm.supports, inner[n]) for n, lm in marks.items()}, panels)
+
+
+def odometry_pose(base) -> tuple[float, float, float]:
+    odo = base.odometry()
+    return odo.x, odo.y, odo.theta
+
+
+class SimCheckRig:
+    """The simulated lab (:class:`~vexm_bt.sim.lab.Lab`): its drivers, its body's kinematics, its layout."""
+
+    def __init__(self, lab):
+        self.lab = lab
+        self.body = lab.scene.robot
+        self.map = CheckMap.of_layout(lab.scene.layout)
+        self.layout = lab.scene.layout  # the learned search's box model is built from it
+        self.head_limits = lab.rig.head.limits
+
+    def intrinsics(self) -> Intrinsics:
+        return self.lab.rig.camera.model.intrinsics
+
+    def camera_in_base(self):
+        return self.body.camera_in_base()
+
+    def read_frame(self) -> Frame:
+        return self.lab.rig.camera.read()  # renders a new frame
+
+    def head(self) -> tuple[float, float]:
+        return self.body.head()
+
+    def head_angles_to(self, point) -> tuple[float, float]:
+        return self.body.head_angles_to(point)
+
+    def move_head(self, pan: float, tilt: float) -> None:
+        """Through the pan-tilt driver, polled to the end (each poll is a slice of simulated time)."""
+        goal = self.lab.rig.head.move_to(pan, tilt)
+        for _ in range(1000):
+            if goal.poll().done:
+                break
+        self.lab.scene.sync()
+
+    def odometry(self) -> tuple[float, float, float]:
+        return odometry_pose(self.lab.rig.base)
+
+    def to_world(self, point) -> np.ndarray:
+        return self.body.to_world(point)
+
+    def tcp(self) -> np.ndarray:
+        return self.body.tcp()
+
+    def own_hand(self) -> np.ndarray:
+        return self.body.to_base(self.body.tcp())
+
+    def arm_state(self) -> ArmState:
+        return self.lab.rig.arm.state()
+
+    @property
+    def closed_at(self) -> np.ndarray | None:
+        return self.lab.rig.arm.closed_at
+
+    @property
+    def opened_at(self) -> np.ndarray | None:
+        return self.lab.rig.arm.opened_at
+
+    def look_point(self, name: str) -> np.ndarray | None:
+        return self.lab.look_point(name)
+
+
+class HandRecord:
+    """An arm driver that notes where the grasp point was (world frame) when the fingers were last told to close
+    (None once told to open) and to open, as the simulator's arm notes it: the checks ask the stream what it saw
+    there. Everything else goes to the driver."""
+
+    def __init__(self, arm: Arm, where):
+        self._arm, self._where = arm, where
+        self.closed_at: np.ndarray | None = None
+        self.opened_at: np.ndarray | None = None
+
+    def __getattr__(self, name: str):
+        return getattr(self._arm, name)
+
+    def grasp_point_world(self) -> np.ndarray:
+        return rb.to_world(self._where.pose(), rb.grasp_point(rb.from_jaco(self._arm.state().joints)))
+
+    def set_hand(self, closed: bool) -> GoalHandle:
+        point = self.grasp_point_world()
+        self.closed_at = point if closed else None
+        if not closed:
+            self.opened_at = point
+        return self._arm.set_hand(closed)
+
+
+class RobotCheckRig:
+    """A robot's drivers, its arm's kinematics and its map file (``hand``: the :class:`HandRecord` its skills use)."""
+
+    def __init__(self, rig, hand: HandRecord, look_point):
+        self.rig, self.dev, self.hand = rig, rig.devices, hand
+        self.map = CheckMap.of_lab_map(rig.map)
+        self.layout = None  # no box model of a real lab: the learned search runs in the sim only
+        self.head_limits = self.dev.head.limits
+        self._look_point = look_point
+        self._last: Frame | None = None
+        self._skip = 0  # new frames to pass over before one counts (see move_head)
+
+    def intrinsics(self) -> Intrinsics:
+        return (self._last or self.dev.camera.read()).intrinsics
+
+    def camera_in_base(self):
+        return camera_pose((0.0, 0.0, 0.0), *self.head())
+
+    def read_frame(self) -> Frame:
+        """A frame newer than the last one this read gave (the camera's own stamps say which is newer)."""
+        deadline = time.monotonic() + FRAME_TIMEOUT
+        while True:
+            frame = self.dev.camera.read()
+            if self._last is None or frame.stamp != self._last.stamp:
+                self._last = frame
+                if self._skip == 0:
+                    return frame
+                self._skip -= 1
+            if time.monotonic() > deadline:
+                raise DriverError(f"the camera gave no new frame within {FRAME_TIMEOUT} s", source="camera",
+                                  fix="check that the camera's topics are published")
+            time.sleep(0.005)
+
+    def head(self) -> tuple[float, float]:
+        state = self.dev.head.state()
+        return state.pan, state.tilt
+
+    def head_angles_to(self, point) -> tuple[float, float]:
+        return rb.head_angles(rb.to_base(self.odometry(), point))
+
+    def move_head(self, pan: float, tilt: float) -> None:
+        goal = self.dev.head.move_to(pan, tilt)
+        deadline = time.monotonic() + HEAD_TIMEOUT
+        while not goal.poll().done:
+            if time.monotonic() > deadline:
+                goal.cancel()
+                break
+            time.sleep(0.01)
+        self._skip = 1  # the first frame after a move may have been taken while the head still moved
+
+    def odometry(self) -> tuple[float, float, float]:
+        return tuple(self.rig.localizer.pose())
+
+    def to_world(self, point) -> np.ndarray:
+        return rb.to_world(self.odometry(), point)
+
+    def own_hand(self) -> np.ndarray:
+        return rb.grasp_point(rb.from_jaco(self.dev.arm.state().joints))
+
+    def tcp(self) -> np.ndarray:
+        return self.to_world(self.own_hand())
+
+    def arm_state(self) -> ArmState:
+        return self.dev.arm.state()
+
+    @property
+    def closed_at(self) -> np.ndarray | None:
+        return self.hand.closed_at
+
+    @property
+    def opened_at(self) -> np.ndarray | None:
+        return self.hand.opened_at
+
+    def look_point(self, name: str) -> np.ndarray | None:
+        if name == "floor":  # the floor has no one place: the patch ahead of the base
+            return self.to_world((1.0, 0.0, 0.0))
+        return self._look_point(name)
+
