@@ -22,7 +22,8 @@ def _serve_available() -> bool:
     return out.returncode == 0
 
 
-def served_run(folder: Path, seed: int, tree: str, obj: str, *serve_args: str) -> tuple[dict, list[dict], subprocess.CompletedProcess]:
+def served_run(folder: Path, seed: int, tree: str, obj: str, *serve_args: str,
+               checks: str = "oracle") -> tuple[dict, list[dict], subprocess.CompletedProcess]:
     """Serve the lab (seed, extra options), run the tree on it; its summary, its events and the run's process."""
     pytest.importorskip("pybullet")
     if not _serve_available():
@@ -38,7 +39,7 @@ def served_run(folder: Path, seed: int, tree: str, obj: str, *serve_args: str) -
             serve.kill()
             pytest.fail(f"vexm sim serve did not say ready (exit {serve.wait()})")
         run = subprocess.run([sys.executable, "-m", "vexm_bt.cli", "run", f"trees/{tree}.yaml", "--param", f"object={obj}",
-                              "--robot", str(robot), "--checks", "oracle", "--json", "--log", str(folder / "run")],
+                              "--robot", str(robot), "--checks", checks, "--json", "--log", str(folder / "run")],
                              cwd=ROOT, capture_output=True, text=True, timeout=900)
     finally:
         serve.terminate()
@@ -76,3 +77,17 @@ def test_faults_on_the_served_robot_are_detected_and_recovered(tmp_path, tree, o
         assert summary["faults_detected"] == summary["faults_recovered"] == summary["faults_injected"]
         injected += summary["faults_injected"]
     assert injected >= 1, "no fault fired on these seeds: pick others"
+
+
+@pytest.mark.slow
+# every check answered from the served camera's frames by the visual stream, as the sim world's are (one
+# implementation, vexm_bt/worlds/check_rig.py); faults off. The measured seeds and tasks: docs/robot.md
+def test_vision_checks_carry_a_bring_on_the_served_robot(tmp_path):
+    summary, events, run = served_run(tmp_path / "vision", 1, "bring_object", "cup", checks="vision")
+    assert summary["success"], (summary.get("status"), summary.get("reason"), run.stderr[-2000:])
+    assert summary["true_success"]  # the goals read from pixels hold in the served lab's truth too
+    start = next(e for e in events if e["event"] == "run_start")
+    assert start["checks"] == "vision" and start["world"] == "robot"
+    done = [e["step"] for e in events if e["event"] == "action_end" and e["status"] == "succeeded"]
+    assert any(s.startswith("grasp(") for s in done) and any(s.startswith("hand-over(") for s in done)
+    assert summary["devices_stopped"] and not summary["stop_problems"]

@@ -466,6 +466,7 @@ def test_vision_checks_on_the_robot_fill_the_buffer_then_answer_and_place_what_t
     rig.connect()
     world = RobotWorld(rig, checks="vision", stream=stream)
     atoms = [Atom("on", ("cup", "table")), Atom("holding", ("robot", "cup"))]
+    assert not world.perceives_all  # what the camera does not show, a repair keeps (oracle checks tell everything)
     assert world.look(atoms, [True, False]) is None  # the checks read their frames as they answer
     assert world.check(atoms, [True, False]) == [1.0, 0.0]
     assert len(stream.frames) == 2  # the buffer filled (each frame read newer than the last)
@@ -483,3 +484,16 @@ def test_a_path_from_beside_a_box_goes_round_it():
     for wp in path:
         assert not box.intersects_segment(prev, wp)
         prev = wp
+
+
+def test_with_vision_checks_what_the_hand_holds_is_the_arms_word_once_its_fingers_hold_nothing():
+    arm = FakeArm()
+    rig = RobotRig({"base": FakeBase(*TABLE_STANCE), "arm": arm, "pan_tilt": FakePanTilt(), "camera": _FakeCamera()},
+                   load_map(MAP))
+    rig.connect()
+    world = RobotWorld(rig, checks="vision", stream=_FakeStream())
+    world.robot.memory.held = "cup"  # the grasp closed on the cup
+    arm.closed = True
+    assert world.robot.held() == "cup"
+    arm.closed = False  # it slipped, or the fingers were opened: a retried grasp is not refused for a full hand
+    assert world.robot.held() is None

@@ -81,23 +81,21 @@ def test_grasp_point_is_the_inverse_of_solve_arm():
         assert rb.grasp_point(sol.joints) == pytest.approx(target, abs=1e-9)
 
 
-def test_a_read_gives_a_frame_newer_than_the_last_and_after_a_head_move_newer_still():
+def test_a_read_gives_a_frame_taken_after_it_began():
     camera = TickingCamera()
     rig, _ = robot_rig(camera)
+    newest = camera.read().stamp  # taken before the read: it may show the head or the arm still moving
     first = rig.read_frame()
+    assert first.stamp > newest
     second = rig.read_frame()
     assert second.stamp > first.stamp  # the same frame is never read twice
     rig.move_head(0.3, -0.2)
-    before = camera.stamp
-    third = rig.read_frame()
-    assert third.stamp > before  # the first new frame after the move is passed over: it may show the move
-    assert rig.head() == (0.3, -0.2)
+    assert rig.head() == (0.3, -0.2) and rig.read_frame().stamp > second.stamp
 
 
 def test_a_camera_that_gives_no_new_frame_stops_the_look(monkeypatch):
     monkeypatch.setattr(check_rig, "FRAME_TIMEOUT", 0.05)
-    rig, _ = robot_rig(Camera())
-    rig.read_frame()
+    rig, _ = robot_rig(Camera())  # its newest frame never changes
     with pytest.raises(DriverError, match="no new frame"):
         rig.read_frame()
 

@@ -216,7 +216,11 @@ class Robot:
 
     def held(self) -> str | None:
         seen = self.poses.held_by_robot()
-        return self.memory.held if seen is False else seen
+        if seen is not False:
+            return seen
+        if self.memory.held is not None and self.dev.arm.state().holds_nothing:
+            return None  # perception gives no atoms (vision checks): the arm's word, its fingers open or closed on nothing
+        return self.memory.held
 
     def spots(self, item: str, surface: str, pose: Sequence[float] | None = None) -> list[tuple[float, float, float]]:
         """Where on a surface or in a container an item may go, clear of the other items: x, y, the height there."""

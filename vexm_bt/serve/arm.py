@@ -289,10 +289,10 @@ class ArmBridge:
             return
         if self._edges[0] != scene.version:
             tcp = scene.robot.tcp()
-            self._edges = (scene.version, {name: float(np.linalg.norm(tcp - self._edge(name)))
+            self._edges = (scene.version, {name: (float(np.linalg.norm(tcp - self._edge(name))), self._off_the_swing(name, tcp))
                                            for name, prop in scene.layout.props.items() if prop.spec.joint is not None})
-        for name, d in self._edges[1].items():
-            if d > LID_REACH + 0.1:
+        for name, (d, off) in self._edges[1].items():
+            if off:
                 self._armed[name] = True
             if d > LID_REACH or not self._armed.get(name, True):
                 self._dwell[name] = 0.0
@@ -301,6 +301,15 @@ class ArmBridge:
             if self._dwell[name] >= LID_DWELL:
                 self._dwell[name], self._armed[name] = 0.0, False
                 self._toggle(name)
+
+    def _off_the_swing(self, name: str, tcp: np.ndarray) -> bool:
+        """Whether the hand has left the circle the lid's (or door's) edge swings on, by LID_REACH + 0.1 m: only then may
+        it take the edge again. A hand carrying the lid round its hinge (as on a real robot) stays on that circle and
+        came to rest at the edge it had just swung open, which toggled it shut again."""
+        prop = self.scene.layout.props[name]
+        hinge, _ = _link_frame(self.scene, prop.body, prop.spec.joint)
+        radius = float(np.linalg.norm(self._edge(name) - hinge))
+        return float(np.linalg.norm(tcp - hinge)) > radius + LID_REACH + 0.1
 
     def _edge(self, name: str) -> np.ndarray:
         """Where the hand takes a lid or door: as the sim world's open, close and push do."""

@@ -6,8 +6,8 @@ base's odometry, the arm's joints and fingers and the lab's map. A *check rig* g
 * :class:`SimCheckRig`: the simulated lab's drivers, its body's kinematics and its layout (exact);
 * :class:`RobotCheckRig`: a robot's drivers (:class:`~vexm_bt.robot.rig.RobotRig`), the arm's forward
   kinematics (:func:`vexm_bt.robot.body.grasp_point`) and the robot's map file (docs/robot-map.md). The
-  camera gives frames at its own rate: a read waits for one newer than the last it gave; a head move is
-  polled to its end (both block the tick, bounded by their timeouts).
+  camera gives frames at its own rate: a read waits for one taken after it began; a head move is polled
+  to its end (both block the tick, bounded by their timeouts).
 
 :class:`CheckMap` is the part of the map the checks read: fixed footprints, container insides, supports
 and the lid and door panels.
@@ -176,7 +176,6 @@ class RobotCheckRig:
         self.head_limits = self.dev.head.limits
         self._look_point = look_point
         self._last: Frame | None = None
-        self._skip = 0  # new frames to pass over before one counts (see move_head)
 
     def intrinsics(self) -> Intrinsics:
         return (self._last or self.dev.camera.read()).intrinsics
@@ -185,15 +184,15 @@ class RobotCheckRig:
         return camera_pose((0.0, 0.0, 0.0), *self.head())
 
     def read_frame(self) -> Frame:
-        """A frame newer than the last one this read gave (the camera's own stamps say which is newer)."""
+        """A frame taken after this read began: newer than the newest the camera has now (which may have been taken
+        while the head or the arm still moved, or be the one the last read gave). The camera's stamps tell."""
         deadline = time.monotonic() + FRAME_TIMEOUT
+        stale = self.dev.camera.read().stamp
         while True:
             frame = self.dev.camera.read()
-            if self._last is None or frame.stamp != self._last.stamp:
+            if frame.stamp != stale:
                 self._last = frame
-                if self._skip == 0:
-                    return frame
-                self._skip -= 1
+                return frame
             if time.monotonic() > deadline:
                 raise DriverError(f"the camera gave no new frame within {FRAME_TIMEOUT} s", source="camera",
                                   fix="check that the camera's topics are published")
@@ -214,7 +213,6 @@ class RobotCheckRig:
                 goal.cancel()
                 break
             time.sleep(0.01)
-        self._skip = 1  # the first frame after a move may have been taken while the head still moved
 
     def odometry(self) -> tuple[float, float, float]:
         return tuple(self.rig.localizer.pose())

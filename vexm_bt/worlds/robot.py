@@ -95,6 +95,9 @@ class RobotWorld(World):
             self.perception = TruthPerception(rig.truth)
         self.poses = poses or Poses(rig.map, self.perception)
         self.robot = Robot(devices, rig.localizer, self.poses)
+        self.perceives_all = self.vision is None  # a camera reports what is in view: the rest is unknown (World.perceives_all)
+        if rig.truth is not None:  # an emulated robot tells the truth: the goal checks record it (the run's true success)
+            self.ground_truth = self._truth_atoms
 
     @property
     def search_policy(self) -> str:
@@ -185,6 +188,10 @@ class RobotWorld(World):
     def last_channel(self):
         """The channel of the last vision check (None with oracle checks or before any)."""
         return self.vision.last if self.vision is not None else None
+
+    def _truth_atoms(self) -> set[Atom]:
+        snap = self.rig.truth.latest()
+        return set(snap.atoms) if snap is not None else set()
 
     def health(self) -> str | None:
         return self.rig.health()

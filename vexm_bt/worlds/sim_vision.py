@@ -1,4 +1,7 @@
-"""Checks answered by the visual stream on the simulated Xtion's frames (``--checks vision``).
+"""Checks answered by the visual stream on the Xtion's frames (``--checks vision``), in the sim and on the robot.
+
+One implementation for both worlds: what it uses of a robot (camera, head, odometry, arm, map) comes
+through a check rig (vexm_bt/worlds/check_rig.py), the simulated lab's or a robot's over its drivers.
 
 Each check opens a channel (vexm_bt/vision/stream.py): the camera's frames of the current
 execution state fill the buffer (up to L; an action or a search step starts a new state),
@@ -621,6 +624,9 @@ class VisionChecks:
         self._map_values(on_floor, perception, read)
         out.update(read)
         out = what_a_repair_may_believe(out, perception.prob, mapped=read)
+        free = Atom("free", ("robot", "robothand"))
+        if free in out and self.rig.arm_state().holds_nothing:
+            out[free] = 1.0  # the arm's word on its own hand, as in a check (a served search's repair read it 0.4: no plan)
         # where the robot stands is known in view or not: its place relative to every mapped landmark named, and
         # to all of them and the floor when the robot itself is asked about (a repair then believes "on the floor"
         # where it is close to nothing, as the ground truth says, and can plan an approach from there)
