@@ -442,7 +442,8 @@ class _FakeStream:
 
         self.holds, self.buffer, self.frames, self.poses, self.pose = set(holds), 2, [], [], None
         geometry = types.SimpleNamespace(has_points=True, points=np.array([[1.2, 0.0, 0.8]] * 20))
-        self.perception = types.SimpleNamespace(objects={"cup": types.SimpleNamespace(prob=0.9, geometry=geometry)})
+        self.perception = types.SimpleNamespace(objects={"cup": types.SimpleNamespace(prob=0.9, geometry=geometry)},
+                                                pose=types.SimpleNamespace(eye=np.array([-0.1, 0.0, 1.25])))
 
     def reset(self):
         self.frames.clear()

@@ -126,10 +126,25 @@ def test_the_checks_map_from_a_map_file():
 
 
 def test_the_skills_go_where_the_checks_last_saw_things():
-    checks = types.SimpleNamespace(seen={"cup": np.array([1.0, 2.0, 0.8])}, located={"person": np.array([3.0, 0.0, 1.0])},
+    checks = types.SimpleNamespace(seen={"cup": np.array([1.0, 2.0, 0.8]), "hammer": np.array([0.5, 0.5, 0.8])},
+                                   centres={"cup": np.array([1.04, 2.0, 0.8])}, located={"person": np.array([3.0, 0.0, 1.0])},
                                    located_at=5.0)
     seen = SeenPerception(checks)
-    assert seen.pose("cup") == pytest.approx((1.0, 2.0, 0.8)) and seen.pose("hammer") is None
+    assert seen.pose("cup") == pytest.approx((1.04, 2.0, 0.8))  # its middle, where a grasp aims
+    assert seen.pose("hammer") == pytest.approx((0.5, 0.5, 0.8)) and seen.pose("bottle") is None
     assert seen.pose("hand") == pytest.approx((3.0, 0.0, 1.0))  # the hand not seen: where the person is
     checks.located["hand"] = np.array([2.8, 0.1, 1.1])
     assert seen.pose("hand") == pytest.approx((2.8, 0.1, 1.1)) and seen.stamp() == 5.0
+
+
+def test_an_items_middle_lies_behind_the_surface_the_camera_sees():
+    from vexm_bt.worlds.sim_vision import _centre_behind
+
+    # the near half of a cup 8 cm across, its middle 1.2 m ahead of a camera at the origin
+    a = np.linspace(-np.pi / 2, np.pi / 2, 60)
+    ring = np.column_stack([1.2 - 0.04 * np.cos(a), 0.04 * np.sin(a)])
+    points = np.column_stack([np.repeat(ring, 5, axis=0), np.tile(np.linspace(0.75, 0.85, 5), 60)])
+    assert float(np.median(points[:, 0])) < 1.175  # the surface seen is 3 cm or more short of the middle
+    assert _centre_behind(points, (0.0, 0.0, 1.2))[:2] == pytest.approx((1.2, 0.0), abs=0.012)
+    flat = np.column_stack([np.full(20, 1.0), np.linspace(-0.1, 0.1, 20), np.full(20, 0.76)])  # no depth relief: no shift
+    assert _centre_behind(flat, (0.0, 0.0, 1.2)) == pytest.approx(np.median(flat, axis=0))

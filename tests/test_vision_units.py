@@ -145,6 +145,7 @@ def test_mean_ap_keys_ignore_and_duplicates():
     assert out["per_class"]["cup"] == pytest.approx(1.0)
     assert out["per_class"]["table"] == pytest.approx(1.0)
     assert out["per_class"]["distractor"] == pytest.approx(0.0)
+    assert out["boxes"] == {"cup": 2, "table": 2, "distractor": 1}  # what each AP rests on
     assert out["mAP50"] == pytest.approx(1.0)  # the distractor's 0 is left out of the mean
     assert mean_ap(predictions, truths, classes)["mAP50"] == pytest.approx(round(2 / 3, 4))  # ... unless not ignored
 

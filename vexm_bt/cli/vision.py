@@ -214,7 +214,7 @@ def cmd_eval(args: argparse.Namespace, lo: int, hi: int) -> int:
             for kind in ("objects", "hands"):
                 print(f"{kind}: mAP@0.5 {result[kind]['mAP50']:.3f}")
                 for cls, ap in result[kind]["per_class"].items():
-                    print(f"  {cls:<18} {ap:.3f}")
+                    print(f"  {cls:<18} {ap:.3f}  ({result[kind]['boxes'][cls]} true boxes)")
     return EXIT_OK
 
 

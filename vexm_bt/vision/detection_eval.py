@@ -37,10 +37,10 @@ def average_precision(scores: np.ndarray, hits: np.ndarray, n_true: int) -> floa
 
 def mean_ap(predictions: list[dict], truths: list[tuple[np.ndarray, np.ndarray]], classes: tuple[str, ...],
             iou: float = 0.5, ignore: tuple[str, ...] = ()) -> dict:
-    """``{"mAP50", "per_class"}`` over images. ``predictions``: per image ``boxes``, ``labels``
+    """``{"mAP50", "per_class", "boxes"}`` over images (``boxes``: how many true boxes each class's AP rests on). ``predictions``: per image ``boxes``, ``labels``
     (1-based), ``scores`` arrays; ``truths``: per image (boxes, labels). Classes in ``ignore`` are
     reported but left out of the mean; classes with no true box are left out of both."""
-    per_class = {}
+    per_class, boxes = {}, {}
     for c, name in enumerate(classes, start=1):
         scores, hits, n_true = [], [], 0
         for pred, (tboxes, tlabels) in zip(predictions, truths):
@@ -63,8 +63,9 @@ def mean_ap(predictions: list[dict], truths: list[tuple[np.ndarray, np.ndarray]]
                 hits.append(hit)
         if n_true:
             per_class[name] = round(average_precision(np.array(scores), np.array(hits, bool), n_true), 4)
+            boxes[name] = n_true
     counted = [v for k, v in per_class.items() if k not in ignore]
-    return {"mAP50": round(float(np.mean(counted)), 4) if counted else float("nan"), "per_class": per_class}
+    return {"mAP50": round(float(np.mean(counted)), 4) if counted else float("nan"), "per_class": per_class, "boxes": boxes}
 
 
 def evaluate_heads(backbone, heads, data, batch_size: int = 8, ignore: tuple[str, ...] = ("distractor",)) -> dict:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import abc
 from collections.abc import Sequence
+from pathlib import Path
 
 from vexm_bt.atoms import Atom
 from vexm_bt.drivers.goals import GoalHandle
@@ -56,8 +57,12 @@ class World(abc.ABC):
         """Every sensed atom the robot can see about these objects (used by repair)."""
         return {}
 
+    vision = None  # the vision checks (vexm_bt/worlds/sim_vision.py) of a world whose checks look, else None
+
     def record_to(self, folder) -> None:
-        """Where the world may write what it saw (e.g. mental maps) during a run; the default writes nothing."""
+        """Where the world may write what it saw during a run: the vision checks' mental maps, where it has them."""
+        if self.vision is not None and folder is not None:
+            self.vision.map_dir = Path(folder) / "mental_maps"
 
     def drain_faults(self) -> list[FaultRecord]:
         """The faults injected since the last call (for the run log)."""

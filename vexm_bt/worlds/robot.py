@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
-from pathlib import Path
 
 from vexm_bt.atoms import Atom
 from vexm_bt.drivers.goals import GoalHandle
@@ -39,8 +38,8 @@ STATIC = (Atom("hashand", ("robot", "robothand")), Atom("hashand", ("person", "h
 
 
 class SeenPerception(Perception):
-    """Where the vision checks last saw each thing (world points): the items, the person and the person's hand
-    (their body's place where the hand was not seen); no atoms (those are the checks' business)."""
+    """Where the vision checks last saw each thing (world points): the items' middles, the person and the person's
+    hand (their body's place where the hand was not seen); no atoms (those are the checks' business)."""
 
     def __init__(self, checks):
         self.checks = checks
@@ -49,7 +48,7 @@ class SeenPerception(Perception):
         c = self.checks
         if name in ("person", "hand"):
             return c.located.get(name, c.located.get("person"))
-        return c.seen.get(name)
+        return c.centres.get(name, c.seen.get(name))  # an item's middle: where a grasp aims
 
     def stamp(self) -> float | None:
         return self.checks.located_at
@@ -180,14 +179,6 @@ class RobotWorld(World):
             out.add(Atom("armstowed", ("robot",)))
         out |= set(self.perception.atoms() or ())
         return {a for a in out if known is None or known(a)}
-
-    def record_to(self, folder) -> None:
-        if self.vision is not None and folder is not None:
-            self.vision.map_dir = Path(folder) / "mental_maps"
-
-    def last_channel(self):
-        """The channel of the last vision check (None with oracle checks or before any)."""
-        return self.vision.last if self.vision is not None else None
 
     def _truth_atoms(self) -> set[Atom]:
         snap = self.rig.truth.latest()

@@ -169,14 +169,6 @@ class SimWorld(World):
             return self.vision.perceive_about(names)
         return {a: 1.0 for a in self.truth.atoms(about=names)}
 
-    def record_to(self, folder) -> None:
-        if self.vision is not None and folder is not None:
-            self.vision.map_dir = Path(folder) / "mental_maps"
-
-    def last_channel(self):
-        """The channel of the last vision check (None with oracle checks or before any)."""
-        return self.vision.last if self.vision is not None else None
-
     def initial_atoms(self) -> set[Atom]:
         """The atoms (sensed and bookkeeping) that held when the scene was built."""
         return set(self._initial)

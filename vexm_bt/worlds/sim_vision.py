@@ -52,6 +52,7 @@ GRASP_REACH = 0.25  # m: an item last seen this close to where the fingers close
 DEPTH_RANGE = (XTION.min_depth, XTION.max_depth)  # m: what the depth sensor reads; nearer or further reads nothing
 PERSON_TALLEST = 2.0  # m: a person filling the image's height is within PERSON_TALLEST * fy / height of the camera
 PERSON_HAND = 0.07  # m: the width of a hand, so that a hand's box this wide at the sensor's far limit is none
+CENTRE_SHIFT = 0.06  # m: the most an item's middle lies behind the median of the surface seen (half a large item)
 HAND_REACH = 0.8  # m from where a person stands that their hand can be
 ITEM_WIDTH = 0.04  # m: the least width of a held item (a screwdriver's handle), likewise
 NO_DEPTH = 0.5  # the share of a box's centre without depth from which the object is nearer than the sensor reads
@@ -77,6 +78,7 @@ class VisionChecks:
         self.let_go_seen: np.ndarray | None = None  # where the stream saw it since (world point), None: not seen
         self.acting_on: tuple[str, ...] = ()  # the arguments of the step acting now
         self.located: dict[str, np.ndarray] = {}  # the person and their hand: world points where last seen
+        self.centres: dict[str, np.ndarray] = {}  # item -> where its middle is, behind the surface seen (_centre_behind)
         self.located_at: float | None = None  # when anything was last seen (time.monotonic())
         # the robot's map of the lab: the fixed landmarks' footprints (the person moves: pixels find them), the
         # container insides (world boxes), the lids' and doors' panels closed and open (world points, half thickness)
@@ -139,6 +141,7 @@ class VisionChecks:
         for name, obj in perception.objects.items():
             if name not in LANDMARKS and name not in ("robothand", "hand") and obj.prob >= 0.5 and obj.geometry.has_points:
                 self.seen[name] = rig.to_world(np.median(obj.geometry.points, axis=0))
+                self.centres[name] = rig.to_world(_centre_behind(obj.geometry.points, perception.pose.eye))
                 self.seen_p[name] = obj.prob
                 if name == self.let_go:
                     self.let_go_seen = self.seen[name]
@@ -689,6 +692,22 @@ def _point_towards(pose: CameraPose, obj, target: np.ndarray, width: float) -> n
     ray = far - pose.eye
     t = float(np.clip((target - pose.eye) @ ray / (ray @ ray), 0.0, 1.0))
     return pose.eye + t * ray
+
+
+def _centre_behind(points: np.ndarray, eye) -> np.ndarray:
+    """Where the middle of an item is, from its segmented points (base frame) seen from ``eye``: the camera sees its
+    near surface, so the middle lies behind their median, along the horizontal line of sight, by as far as the
+    points reach beyond it (their 90th percentile; at most CENTRE_SHIFT). A cup's median lay 4 cm short of its middle,
+    and grasps aimed there closed in front of it."""
+    median = np.median(points, axis=0)
+    u = median[:2] - np.asarray(eye, dtype=float)[:2]
+    norm = float(np.hypot(*u))
+    if norm < 1e-6:
+        return median
+    u = u / norm
+    along = points[:, :2] @ u
+    shift = float(np.clip(np.percentile(along, 90) - np.median(along), 0.0, CENTRE_SHIFT))
+    return median + shift * np.array([u[0], u[1], 0.0])
 
 
 def _box_centre_at(pose: CameraPose, box, depth: float) -> np.ndarray:
