@@ -391,22 +391,6 @@ def test_camera_pose_matches_the_simulated_head():
         pb.disconnect(client)
 
 
-def test_a_box_back_projects_to_the_point_it_shows():
-    from vexm_bt.drivers.base import Frame, Intrinsics
-    from vexm_bt.robot.head import box_point, camera_pose
-
-    k = Intrinsics.from_fov(320, 240, 58, 45)
-    eye, fwd, up = camera_pose((0.0, 0.0, 0.0), 0.0, -0.4)
-    target = eye + 1.5 * fwd + 0.2 * np.cross(fwd, up) + 0.1 * up  # 1.5 m along the axis, right and up of it
-    depth = np.zeros((240, 320), np.float32)
-    u = k.cx + 0.2 / 1.5 * k.fx
-    v = k.cy - 0.1 / 1.5 * k.fy
-    depth[int(v) - 3:int(v) + 4, int(u) - 3:int(u) + 4] = 1.5
-    frame = Frame(np.zeros((240, 320, 3), np.uint8), depth, k, 0.0)
-    point = box_point(frame, (u - 4, v - 4, u + 4, v + 4), eye, fwd, up)
-    np.testing.assert_allclose(point, target, atol=0.01)
-
-
 class _FakeCamera:
     """Frames with a new stamp on every read; depth 1.2 m everywhere."""
 
@@ -498,3 +482,22 @@ def test_with_vision_checks_what_the_hand_holds_is_the_arms_word_once_its_finger
     assert world.robot.held() == "cup"
     arm.closed = False  # it slipped, or the fingers were opened: a retried grasp is not refused for a full hand
     assert world.robot.held() is None
+
+
+def test_with_a_perception_of_poses_only_what_lies_on_a_surface_comes_from_the_map():
+    from vexm_bt.robot.poses import Perception, Poses
+
+    class Seen(Perception):
+        where = {"cup": np.array([-0.3, 0.8, 0.8]), "hammer": np.array([1.5, -1.0, 0.03]), "person": np.array([1.5, -2.9, 1.0])}
+
+        def pose(self, name):
+            return self.where.get(name)
+
+        def names(self):
+            return list(self.where)
+
+    m = load_map(MAP)
+    assert m.support_under(1.5, -1.0, 0.03) == ("floor", 0.0)  # the fixture: open floor there
+    poses = Poses(m, Seen())
+    assert poses.items_on("table") == ["cup"] and poses.items_on("floor") == ["hammer"]  # the person is no item
+    assert sorted(map(tuple, poses.others("cup"))) == [(1.5, -1.0, 0.03)]

@@ -32,6 +32,10 @@ class Perception:
         """When the newest percept arrived (time.monotonic()), or None before any."""
         return None
 
+    def names(self) -> list[str]:
+        """The things this perception has a pose for."""
+        return []
+
 
 class TruthPerception(Perception):
     """Perception read from a truth feed: every atom and pose the backend says holds."""
@@ -50,6 +54,10 @@ class TruthPerception(Perception):
     def stamp(self) -> float | None:
         snap = self.feed.latest()
         return None if snap is None else snap.received
+
+    def names(self) -> list[str]:
+        snap = self.feed.latest()
+        return list(snap.poses) if snap is not None else []
 
 
 class Poses:
@@ -129,7 +137,15 @@ class Poses:
         return self.holds(Atom("found", ("robot", name)))
 
     def items_on(self, surface: str) -> list[str]:
-        atoms = self.perception.atoms() or frozenset()
+        atoms = self.perception.atoms()
+        if atoms is None:  # a perception of poses only (the vision checks'): what lies over the surface in the map
+            out = []
+            for n in self.perception.names():
+                p = self.item(n) if n not in NOT_ITEMS else None
+                under = self.map.support_under(float(p[0]), float(p[1]), float(p[2])) if p is not None else None
+                if under is not None and under[0] == surface:
+                    out.append(n)
+            return sorted(out)
         return sorted(a.args[0] for a in atoms if a.predicate == "on" and a.args[1] == surface)
 
     def held_by_robot(self) -> str | None | bool:
@@ -142,10 +158,5 @@ class Poses:
 
     def others(self, item: str) -> list[np.ndarray]:
         """Where the other items are (for a free spot)."""
-        snap_names = [n for n in self._pose_names() if n != item and n not in NOT_ITEMS]
-        return [p for p in (self.item(n) for n in snap_names) if p is not None]
-
-    def _pose_names(self) -> list[str]:
-        feed = getattr(self.perception, "feed", None)
-        snap = feed.latest() if feed is not None else None
-        return list(snap.poses) if snap is not None else []
+        names = [n for n in self.perception.names() if n != item and n not in NOT_ITEMS]
+        return [p for p in (self.item(n) for n in names) if p is not None]

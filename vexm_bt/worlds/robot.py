@@ -53,6 +53,9 @@ class SeenPerception(Perception):
     def stamp(self) -> float | None:
         return self.checks.located_at
 
+    def names(self) -> list[str]:
+        return sorted({*self.checks.seen, *self.checks.located})
+
 
 class RobotWorld(World):
     """A lab task on the robot ``rig`` describes (connected by the caller)."""
