@@ -147,4 +147,10 @@ def test_an_items_middle_lies_behind_the_surface_the_camera_sees():
     assert float(np.median(points[:, 0])) < 1.175  # the surface seen is 3 cm or more short of the middle
     assert _centre_behind(points, (0.0, 0.0, 1.2))[:2] == pytest.approx((1.2, 0.0), abs=0.012)
     flat = np.column_stack([np.full(20, 1.0), np.linspace(-0.1, 0.1, 20), np.full(20, 0.76)])  # no depth relief: no shift
-    assert _centre_behind(flat, (0.0, 0.0, 1.2)) == pytest.approx(np.median(flat, axis=0))
+    assert _centre_behind(flat, (0.0, 0.0, 1.2)) == pytest.approx(np.median(flat, axis=0), abs=1e-9)
+    # a hammer across the view: its head (at y 0.1-0.15) shows four times the points of its handle (down to y -0.15)
+    head = np.column_stack([np.full(80, 1.0), np.linspace(0.1, 0.15, 80), np.full(80, 0.78)])
+    handle = np.column_stack([np.full(20, 1.0), np.linspace(-0.15, 0.1, 20), np.full(20, 0.77)])
+    hammer = np.vstack([head, handle])
+    assert float(np.median(hammer[:, 1])) > 0.09  # the median lies at the head
+    assert _centre_behind(hammer, (0.0, 0.0, 1.2))[:2] == pytest.approx((1.0, 0.0), abs=0.015)  # the middle of its length
