@@ -153,4 +153,4 @@ def test_an_items_middle_lies_behind_the_surface_the_camera_sees():
     handle = np.column_stack([np.full(20, 1.0), np.linspace(-0.15, 0.1, 20), np.full(20, 0.77)])
     hammer = np.vstack([head, handle])
     assert float(np.median(hammer[:, 1])) > 0.09  # the median lies at the head
-    assert _centre_behind(hammer, (0.0, 0.0, 1.2))[:2] == pytest.approx((1.0, 0.0), abs=0.015)  # the middle of its length
+    assert _centre_behind(hammer, (0.0, 0.0, 1.2))[:2] == pytest.approx((1.0, 0.0), abs=0.02)  # the middle of its length

@@ -696,7 +696,7 @@ def _point_towards(pose: CameraPose, obj, target: np.ndarray, width: float) -> n
 
 def _centre_behind(points: np.ndarray, eye) -> np.ndarray:
     """Where the middle of an item is, from its segmented points (base frame) seen from ``eye``: across the line of
-    sight, halfway between the points' extremes (their 5th and 95th percentiles: a hammer's median lies towards its
+    sight, halfway between the points' extremes (their 2nd and 98th percentiles: a hammer's median lies towards its
     head, which shows more points than its handle); along it, behind their median by as far as the points reach
     beyond it (their 90th percentile; at most CENTRE_SHIFT), since the camera sees the near surface (a cup's
     median lay 4 cm short of its middle, and grasps aimed there closed in front of it)."""
@@ -709,7 +709,7 @@ def _centre_behind(points: np.ndarray, eye) -> np.ndarray:
     v = np.array([-u[1], u[0]])
     along, across = points[:, :2] @ u, points[:, :2] @ v
     depth = float(np.median(along)) + float(np.clip(np.percentile(along, 90) - np.median(along), 0.0, CENTRE_SHIFT))
-    side = 0.5 * float(np.percentile(across, 5) + np.percentile(across, 95))
+    side = 0.5 * float(np.percentile(across, 2) + np.percentile(across, 98))
     xy = depth * u + side * v
     return np.array([xy[0], xy[1], median[2]])
 
