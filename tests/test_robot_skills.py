@@ -122,6 +122,19 @@ def test_approach_stows_drives_through_move_relative_and_looks():
     assert (pan, tilt) == pytest.approx(expect, abs=1e-6)
 
 
+def test_approach_to_an_item_on_the_floor_ends_looking_at_it():
+    cup = [1.5, -1.0, 0.04]  # on open floor (the fixture's map)
+    world, _ = make(pose=(0.0, -1.0, 0.0), atoms=["(on cup floor)"], poses={"cup": cup})
+    h = world.start(step("approach", "robot", "table", "floor"))
+    assert run(h) is GoalStatus.SUCCEEDED, h.reason
+    x, y, _ = world.rig.localizer.pose()
+    assert math.dist((x, y), cup[:2]) < 1.0  # within reach of it
+    head = world.rig.devices.head
+    pan, tilt = head.moves[-1]  # the check that follows looks for it lying within reach
+    want_pan, want_tilt = body.head_angles(body.to_base(world.rig.localizer.pose(), cup))
+    assert (pan, tilt) == pytest.approx((want_pan, max(want_tilt, head.limits.tilt_min)), abs=1e-6)  # as low as it tilts
+
+
 def test_approach_the_person_uses_where_they_were_seen():
     world, truth = make(pose=(0.0, -1.0, 0.0), poses={"person": [1.0, -2.0, 0.9], "hand": [1.0, -1.7, 1.0]})
     truth.set(["(found robot person)"])

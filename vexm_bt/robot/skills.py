@@ -296,6 +296,8 @@ def _approach(r: Robot, a: dict) -> list[Phase]:
     if not r.poses.known(dst):
         return [lambda: f"approach: no landmark '{dst}' in the map"]
 
+    state: dict = {}
+
     def pose():
         if dst == "person":
             return r.poses.person_approach() or "approach: no idea where the person is"
@@ -305,14 +307,19 @@ def _approach(r: Robot, a: dict) -> list[Phase]:
             on_floor = [(n, p) for n, p in on_floor if p is not None]
             if not on_floor:
                 return None  # nothing on the floor: nowhere to go
-            near = min(on_floor, key=lambda np_: math.dist(np_[1][:2], (x, y)))[0]
+            near = state["item"] = min(on_floor, key=lambda np_: math.dist(np_[1][:2], (x, y)))[0]
             point = r.grasp_point(near, front=False)
             if isinstance(point, str):
                 return point
             return r.pose_to_reach(point, TOP_PITCHES, max_move=math.inf) or f"approach: no stance reaches {near} on the floor"
         return r.poses.landmark(dst).approach or f"approach: the map gives no place to stand at {dst}"
 
-    return [r.stow(), r.head_to(0.0, NEUTRAL_TILT), r.drive(pose, f"drive to {dst}"), r.look_at(lambda: r.poses.look_point(dst))]
+    def look():
+        # at the floor, the item gone to (the check that follows looks for it lying within reach), else the landmark
+        item = state.get("item")
+        return r.poses.item(item) if item is not None else r.poses.look_point(dst)
+
+    return [r.stow(), r.head_to(0.0, NEUTRAL_TILT), r.drive(pose, f"drive to {dst}"), r.look_at(look)]
 
 
 def _turn(r: Robot, a: dict) -> list[Phase]:
