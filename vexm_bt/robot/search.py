@@ -1,8 +1,8 @@
 """The scripted visual search on the robot: sweep the head, then turn the base in place, over the drivers.
 
-The same script as the simulator's scan (:mod:`vexm_bt.worlds.sim_scan` imports it from here). Each
-search step is one egocentric move (the head through :data:`SWEEP`, or a turn of :data:`TURN`),
-RUNNING while the device moves, then a look for the target in a view newer than the move.
+The same script as the simulator's scan (:func:`scan_script`; :mod:`vexm_bt.worlds.sim_scan` imports it
+from here). Each search step is one egocentric move (the head through :data:`SWEEP`, or a turn of
+:data:`TURN`), RUNNING while the device moves, then a look for the target in a view newer than the move.
 """
 
 from __future__ import annotations
@@ -33,6 +33,14 @@ TURN = _D(120)
 TURN_TILT = _D(-25)
 
 
+def scan_script():
+    """The scan's steps, (egocentric action, pan, tilt), shared by the robot and the simulator: SWEEP, then a turn
+    in place, over and over."""
+    while True:
+        yield from SWEEP
+        yield ("turn-left", None, None)
+
+
 class FreshView(GoalHandle):
     """Wait for a percept that arrived after this goal started (so it shows the world after the last move)."""
 
@@ -59,19 +67,13 @@ class RobotScan(SearchHandle):
                  seen: Callable[[str], float], stamp: Callable[[], float | None]):
         super().__init__(target, budget)
         self.robot, self.perceive, self.seen, self.stamp = robot, perceive, seen, stamp
-        self.script = self._script()
+        self.script = scan_script()
         # the arm held out (after a grasp, a lift or a hand-over) hides the floor in front of the base, where a
         # slipped or dropped item lies: fold it first (a later plan lowers a stowed arm again at no cost)
         self.stowing: GoalHandle | None = robot.stow()()
         # look before moving: it may be in view already (after the fold, in a view newer than it)
         self.current: GoalHandle | None = FreshView(stamp) if self.stowing is None else None
         self.looking = True
-
-    @staticmethod
-    def _script():
-        while True:
-            yield from SWEEP
-            yield ("turn-left", None, None)
 
     def _move(self) -> GoalHandle:
         action, pan, tilt = next(self.script)

@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 from vexm_bt.atoms import Atom
 from vexm_bt.records import SearchHandle
-from vexm_bt.robot.search import SWEEP, TURN  # the scan's script, shared with the robot's  # noqa: F401
+from vexm_bt.robot.search import TURN, scan_script  # the scan's script, shared with the robot's
 from vexm_bt.sim.geometry import wrap
 
 _D = math.radians
@@ -73,12 +73,7 @@ class ScanSearch(SimSearch):
     def __init__(self, lab, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]],
                  seen: Callable[[str], float] | None = None):
         super().__init__(lab, target, budget, perceive, seen)
-        self.script = self._script()
-
-    def _script(self):
-        while True:
-            yield from SWEEP
-            yield ("turn-left", None, None)
+        self.script = scan_script()
 
     def _step(self) -> str:
         action, pan, tilt = next(self.script)
