@@ -80,12 +80,18 @@ class Panel:
 
     def samples(self, opened: bool, step: float = 0.03) -> np.ndarray:
         """Points on the mid-plane, open or closed, about ``step`` apart (vexm_bt/robot/opening_read.py reads them)."""
-        c = np.asarray(self.open if opened else self.closed, dtype=float)
-        n_a = max(2, int(round(float(np.linalg.norm(c[2] - c[0])) / step)) + 1)
-        n_b = max(2, int(round(float(np.linalg.norm(c[1] - c[0])) / step)) + 1)
-        a, b = np.meshgrid(np.linspace(0.0, 1.0, n_a), np.linspace(0.0, 1.0, n_b), indexing="ij")
-        a, b = a.ravel()[:, None], b.ravel()[:, None]
-        return (1 - a) * (1 - b) * c[0] + (1 - a) * b * c[1] + a * (1 - b) * c[2] + a * b * c[3]
+        return panel_grid(self.open if opened else self.closed, step)
+
+
+def panel_grid(corners, step: float) -> np.ndarray:
+    """Points about ``step`` apart over a flat panel given by its four corners in grid order (along its first side,
+    then its second), corners included: the map's panels here, the simulator's own (``Prop.lid_samples``) too."""
+    c = np.asarray(corners, dtype=float)
+    n_a = max(2, int(round(float(np.linalg.norm(c[2] - c[0])) / step)) + 1)
+    n_b = max(2, int(round(float(np.linalg.norm(c[1] - c[0])) / step)) + 1)
+    a, b = np.meshgrid(np.linspace(0.0, 1.0, n_a), np.linspace(0.0, 1.0, n_b), indexing="ij")
+    a, b = a.ravel()[:, None], b.ravel()[:, None]
+    return (1 - a) * (1 - b) * c[0] + (1 - a) * b * c[1] + a * (1 - b) * c[2] + a * b * c[3]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -18,7 +18,6 @@ import yaml
 from vexm_bt.sim.layout import Layout, Prop, Support
 
 FORMAT_VERSION = 1
-CORNERS = 1e9  # m: a sample step beyond any panel's size gives its four corners alone
 
 
 def _r(value: float, digits: int = 4) -> float:
@@ -45,10 +44,10 @@ def landmark_entry(prop: Prop) -> dict:
         "inner": None,
         "openable": prop.spec.joint is not None,
     }
-    closed, half = prop.lid_samples(0.0, step=CORNERS)
+    closed, half = prop.lid_corners(0.0)
     if len(closed):  # the panel's corners closed and open: the robot samples its mid-plane from them
         entry["panel"] = {"closed": [[_r(v) for v in c] for c in closed],
-                          "open": [[_r(v) for v in c] for c in prop.lid_samples(1.0, step=CORNERS)[0]], "half": _r(half)}
+                          "open": [[_r(v) for v in c] for c in prop.lid_corners(1.0)[0]], "half": _r(half)}
     if inner is not None:
         rect, z0, z1 = inner
         entry["inner"] = {"centre": [_r(rect.cx), _r(rect.cy)], "half": [_r(rect.hx), _r(rect.hy)], "yaw": _r(rect.yaw),

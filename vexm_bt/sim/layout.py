@@ -23,6 +23,7 @@ from vexm_bt import yamlfiles
 from vexm_bt.atoms import Atom
 from vexm_bt.errors import VexmError
 from vexm_bt.planning.vocabulary import LANDMARK_TYPES, lab
+from vexm_bt.robot.lab_map import panel_grid
 from vexm_bt.sim import props
 from vexm_bt.sim.geometry import Rect, rect_overlap, wrap
 from vexm_bt.sim.props import PropSpec
@@ -98,9 +99,9 @@ class Prop:
     def look_point(self) -> np.ndarray:
         return self.point(*self.spec.look)
 
-    def lid_samples(self, fraction: float, step: float = LID_SAMPLE_STEP) -> tuple[np.ndarray, float]:
-        """World points on the mid-plane of the lid's (or door's) panel when it is ``fraction`` open (0 closed, 1
-        fully), spaced about ``step`` apart, and the panel's half thickness; (empty, 0) for a prop without one.
+    def lid_corners(self, fraction: float) -> tuple[np.ndarray, float]:
+        """The four corners (world points, in grid order) of the mid-plane of the lid's (or door's) panel when it is
+        ``fraction`` open (0 closed, 1 fully), and the panel's half thickness; (empty, 0) for a prop without one.
         The panel is the moving link's largest box (a handle is smaller)."""
         if self.spec.joint is None:
             return np.zeros((0, 3)), 0.0
@@ -108,15 +109,19 @@ class Prop:
         panel = max((p for p in link.parts if p.shape == "box"), key=lambda p: sorted(p.size)[1] * sorted(p.size)[2])
         thin = int(np.argmin(panel.size))
         wide = [k for k in range(3) if k != thin]
-        grids = [np.linspace(-panel.size[k], panel.size[k], max(2, int(round(2 * panel.size[k] / step)) + 1)) for k in wide]
-        a, b = np.meshgrid(*grids, indexing="ij")
-        local = np.zeros((a.size, 3))
-        local[:, wide[0]], local[:, wide[1]] = a.ravel(), b.ravel()
+        local = np.zeros((4, 3))
+        for row, (sa, sb) in enumerate(((-1, -1), (-1, 1), (1, -1), (1, 1))):
+            local[row, wide[0]], local[row, wide[1]] = sa * panel.size[wide[0]], sb * panel.size[wide[1]]
         local += np.asarray(panel.pos)  # the panel's parts are unrotated boxes in the link's frame
         hinged = np.asarray(link.pos) + local @ _rotation(np.asarray(link.axis, float), fraction * self.spec.open_angle).T
         c, s = math.cos(self.yaw), math.sin(self.yaw)
         world = np.stack([self.x + c * hinged[:, 0] - s * hinged[:, 1], self.y + s * hinged[:, 0] + c * hinged[:, 1], hinged[:, 2]], axis=1)
         return world, float(panel.size[thin])
+
+    def lid_samples(self, fraction: float, step: float = LID_SAMPLE_STEP) -> tuple[np.ndarray, float]:
+        """Points about ``step`` apart on that mid-plane (see :meth:`lid_corners`) and the half thickness."""
+        corners, half = self.lid_corners(fraction)
+        return (panel_grid(corners, step) if len(corners) else corners), half
 
 
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
