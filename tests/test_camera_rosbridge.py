@@ -153,6 +153,38 @@ def test_newest_colour_pairs_with_nearest_depth_by_stamp(emu):
     assert (frame.depth == 2.0).all() and frame.meta["depth_stamp"] == pytest.approx(t + 0.01)
 
 
+def test_a_colour_whose_depth_has_not_come_waits_for_it(emu):
+    """The newest colour image came before its depth (the bigger message): the frame is the pair before it, not
+    that colour with an older depth (the scene as it was a frame ago: the head still moving)."""
+    rgb, mm = scene()
+    t = 6000.0
+    with camera(emu) as (cam, topics):
+        topics.publish("depth", ct.image(np.full_like(mm, 1500), "16UC1", t - 0.2))
+        topics.publish("colour", ct.image(rgb, "rgb8", t - 0.2))
+        topics.publish("colour", ct.image(rgb[::-1].copy(), "rgb8", t))
+        topics.publish("info", ct.camera_info(64, 48, *K, t))
+        frame = cam.read()
+        assert frame.stamp == pytest.approx(t - 0.2) and np.array_equal(frame.rgb, rgb) and (frame.depth == 1.5).all()
+        topics.publish("depth", ct.image(np.full_like(mm, 2500), "16UC1", t))
+        deadline = time.monotonic() + 2.0
+        while cam.read().stamp != pytest.approx(t) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        frame = cam.read()
+    assert frame.stamp == pytest.approx(t) and np.array_equal(frame.rgb, rgb[::-1]) and (frame.depth == 2.5).all()
+
+
+def test_streams_never_in_step_pair_as_close_as_they_come(emu):
+    rgb, mm = scene()
+    t = 7000.0
+    with camera(emu, sync_slop=0.005) as (cam, topics):
+        topics.publish("depth", ct.image(np.full_like(mm, 1000), "16UC1", t - 0.05))
+        topics.publish("depth", ct.image(np.full_like(mm, 2000), "16UC1", t - 0.012))
+        topics.publish("colour", ct.image(rgb, "rgb8", t))
+        topics.publish("info", ct.camera_info(64, 48, *K, t))
+        frame = cam.read()
+    assert frame.stamp == pytest.approx(t) and (frame.depth == 2.0).all()
+
+
 def test_depth_of_another_size_names_both_topics(emu):
     rgb, mm = scene()
     with camera(emu, depth_topic="/camera/depth/image_raw") as (cam, topics):

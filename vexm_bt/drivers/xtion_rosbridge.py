@@ -34,6 +34,7 @@ FIX = f"start rosbridge (roslaunch rosbridge_server rosbridge_websocket.launch) 
 COLOUR = {"rgb8": False, "bgr8": True}  # encoding -> channels reversed
 DEPTH = {"16UC1": ("u2", 1000), "mono16": ("u2", 1000), "32FC1": ("f4", 1)}  # dtype, units per metre
 DEPTH_KEEP = 8  # depth images kept for pairing: about 0.27 s at the Xtion's 30 Hz
+COLOUR_KEEP = 4  # colour images kept: the newest may come before its depth (a bigger message)
 
 
 @dataclasses.dataclass
@@ -50,6 +51,7 @@ class XtionConfig:
     throttle_ms: int = 0  # rosbridge throttle_rate: least ms between messages of a topic (0: every message)
     transport: str = "asyncio"  # roslibpy transport: asyncio or twisted
     connect_timeout: float = 5.0  # s to reach rosbridge
+    sync_slop: float = 0.02  # s: a colour and a depth image this close in stamp are one capture
 
     def __post_init__(self) -> None:
         if self.image_transport not in ("raw", "compressed"):
@@ -60,6 +62,8 @@ class XtionConfig:
             raise ValueError("stale_after and connect_timeout must be positive")
         if self.throttle_ms < 0:
             raise ValueError("throttle_ms must be 0 or more")
+        if self.sync_slop < 0:
+            raise ValueError("sync_slop must be 0 or more")
         topics = (self.colour_topic, self.depth_topic, self.info_topic)
         if len(set(topics)) < 3 or not all(t.startswith("/") for t in topics):
             raise ValueError("colour_topic, depth_topic and info_topic must be three different absolute topic names")
@@ -99,7 +103,7 @@ class XtionRosbridge(Camera):
         image = "sensor_msgs/CompressedImage" if packed else "sensor_msgs/Image"
         self.feeds = {
             "colour": _Feed(cfg.colour_topic + ("/compressed" if packed else ""), image,
-                            _compressed_colour if packed else _raw_colour),
+                            _compressed_colour if packed else _raw_colour, keep=COLOUR_KEEP),
             "depth": _Feed(cfg.depth_topic + ("/compressedDepth" if packed else ""), image,
                            _compressed_depth if packed else _raw_depth, keep=DEPTH_KEEP),
             "info": _Feed(cfg.info_topic, "sensor_msgs/CameraInfo", _camera_info),
@@ -157,7 +161,8 @@ class XtionRosbridge(Camera):
     # ------------------------------------------------------------ Camera
 
     def read(self) -> Frame:
-        """The newest colour image with the depth image nearest in time; waits at most ``stale_after`` for the first ones."""
+        """The newest colour image whose depth image has come (one within ``sync_slop`` in stamp: one capture), with
+        that depth; where none has, the closest pair in stamp. Waits at most ``stale_after`` for the first ones."""
         while True:
             with self._lock:
                 problem, wait = self._problem()
@@ -168,8 +173,7 @@ class XtionRosbridge(Camera):
             if not wait:
                 raise DriverError(problem[0], source=self.url, fix=problem[1])
             time.sleep(0.01)
-        stamp, rgb = colour[-1]
-        depth_stamp, depth = min(reversed(depths), key=lambda d: abs(d[0] - stamp))  # ties: the newest
+        (stamp, rgb), (depth_stamp, depth) = _pair(colour, depths, self.config.sync_slop)
         w, h, fx, fy, cx, cy = info[-1][1]
         c, d = self.feeds["colour"].name, self.feeds["depth"].name
         if depth.shape != rgb.shape[:2]:
@@ -316,6 +320,21 @@ def _camera_info(msg: dict) -> tuple[int, int, float, float, float, float]:
     if not (fx > 0 and fy > 0):
         raise _Garbage(f"camera_info K has fx={fx}, fy={fy}: the camera is not calibrated")
     return w, h, fx, fy, cx, cy
+
+
+def _pair(colours: list, depths: list, slop: float) -> tuple:
+    """(colour, depth) items, each (stamp, image): the newest colour with a depth within ``slop`` of it (a colour
+    paired with an older depth would show the scene where the depth does not: the head still moving), else the
+    closest pair of all. Ties go to the newest."""
+    best = None
+    for colour in reversed(colours):
+        depth = min(reversed(depths), key=lambda d: abs(d[0] - colour[0]))
+        gap = abs(depth[0] - colour[0])
+        if gap <= slop:
+            return colour, depth
+        if best is None or gap < best[0]:
+            best = (gap, colour, depth)
+    return best[1], best[2]
 
 
 def _stamp(msg: dict) -> float:

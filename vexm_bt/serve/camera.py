@@ -64,7 +64,9 @@ class CameraTopics:
         if INFO in wanted:
             out[INFO] = camera_info(model.intrinsics, head)
         if COLOUR in wanted or COLOUR_JPEG in wanted or DEPTH in wanted or DEPTH_PNG in wanted:
-            shot = self.view.current()
+            # the scene as it is now: a frame stamped now must not show the head where it was a render ago (a
+            # frame stamped after a head move but rendered before its end put the walls 9 cm off in depth)
+            shot = self.view.current(fresh=True)
             h, w = shot.rgb.shape[:2]
             if COLOUR in wanted:
                 out[COLOUR] = {"header": head, "height": h, "width": w, "encoding": "rgb8", "is_bigendian": 0,
