@@ -437,10 +437,14 @@ class _FakeStream:
     def __init__(self, holds=()):
         import types
 
+        from vexm_bt.vision.geometry import CameraPose
+
         self.holds, self.buffer, self.frames, self.poses, self.pose = set(holds), 2, [], [], None
         geometry = types.SimpleNamespace(has_points=True, points=np.array([[1.2, 0.0, 0.8]] * 20))
-        self.perception = types.SimpleNamespace(objects={"cup": types.SimpleNamespace(prob=0.9, geometry=geometry)},
-                                                pose=types.SimpleNamespace(eye=np.array([-0.1, 0.0, 1.25])))
+        cup = types.SimpleNamespace(prob=0.9, geometry=geometry, box=(150.0, 100.0, 170.0, 120.0), centre_depth=(1.3, 0.0))
+        self.perception = types.SimpleNamespace(objects={"cup": cup},
+                                                pose=CameraPose(288.0, 288.0, 160.0, 120.0, np.array([-0.1, 0.0, 1.25]),
+                                                                np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])))
 
     def reset(self):
         self.frames.clear()

@@ -184,7 +184,10 @@ def test_robot_file_and_map(served):
     assert cfg["truth"] == {"host": "127.0.0.1", "port": port, "topic": "/vexm/truth"}
     assert cfg["map"] == "robot.map.yaml"
     lab = yaml.safe_load((robot.parent / cfg["map"]).read_text())
-    assert set(lab) == {"robot_start", "landmarks", "person"}
+    assert set(lab) == {"robot_start", "walls", "landmarks", "person"}
+    # the room's walls, the south one in two either side of the doorway: the relocalisation's map
+    assert len(lab["walls"]) == 5 and all(len(w) == 4 for w in lab["walls"])
+    assert {abs(v) for w in lab["walls"] for v in (w[1], w[3])} >= {3.0}
     assert {"table", "shelf", "toolbox", "door", "floor"} <= set(lab["landmarks"])
     table, toolbox = lab["landmarks"]["table"], lab["landmarks"]["toolbox"]
     assert set(table) == {"pose", "half", "height", "approach", "look", "supports", "zones", "inner", "openable"}
@@ -329,3 +332,40 @@ def test_base_fault_is_injected_recorded_and_sigterm_stops(tmp_path):
     assert rc == 0 and took < 1.0, (rc, took, err[-2000:])
     lines = [json.loads(line) for line in err.splitlines() if line.startswith("{")]
     assert [r["fault"] for r in lines] == ["base_turned"] and lines[0]["changed"] == record["changed"]
+
+
+def test_a_turned_base_is_found_again_from_the_served_depth_against_the_map(tmp_path):
+    """The whole path of a relocalisation on the served robot: the wheels slip (base_turned), the odometry does not
+    know; RobotCheckRig.localize reads the served camera through the Xtion driver in a sweep of the PTU and puts the
+    localizer's pose back where the truth topic says the base is."""
+    from vexm_bt.robot.rig import RobotRig
+    from vexm_bt.worlds.check_rig import HandRecord, RobotCheckRig
+
+    robot = tmp_path / "slips.yaml"
+    proc = start_server(robot, "--faults", "base_turned:1.0")
+    rig = None
+    try:
+        cfg = yaml.safe_load(robot.read_text())
+        rig = RobotRig.from_file(robot)
+        rig.connect()
+        checks = RobotCheckRig(rig, HandRecord(rig.devices.arm, rig.localizer), lambda name: None)
+        truth = Listener(cfg["truth"]["port"], "/vexm/truth")
+        start = checks.localize()  # the first look checks the start pose: it was right
+        assert start is not None and start.pose is not None
+        assert math.dist(rig.localizer.pose()[:2], truth.latest()["robot"][:2]) < 0.05
+        faults = Listener(cfg["truth"]["port"], "/vexm/faults")
+        assert wait(rig.devices.base.move_relative(0.8, 0.0)) is GoalStatus.SUCCEEDED
+        assert faults.latest(timeout=5)["fault"] == "base_turned"
+        seen = truth.latest(after=time.monotonic() + 0.2)["robot"]
+        assert abs(wrap(rig.localizer.pose()[2] - seen[2])) > math.radians(90)  # the odometry never knew
+        fix = checks.localize()
+        assert fix is not None and fix.pose is not None and fix.views > 1, fix
+        now = rig.localizer.pose()
+        assert math.dist(now[:2], seen[:2]) < 0.06 and math.degrees(abs(wrap(now[2] - seen[2]))) < 2.5, (now, seen, fix)
+        faults.close()
+        truth.close()
+    finally:
+        if rig is not None:
+            rig.close()
+        rc, took, err = stop_server(proc)
+    assert rc == 0, err[-2000:]

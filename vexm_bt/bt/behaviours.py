@@ -97,6 +97,7 @@ class Check(RuntimeBehaviour):
             "tau_fail": float(row[-1]),
             "holds": ok,
             "sense_s": round(sense_s, 5),  # time the world took to answer: the report's time per check
+            **rt.world.check_notes(),
         }
         truth = getattr(rt.world, "ground_truth", None)
         if self.phase == "goal" and truth is not None:

@@ -5,6 +5,7 @@ the base's odometry frame (metres, radians; yaw counter-clockwise from +x). The 
 JSON)::
 
     robot_start: [x, y, yaw]            # where the robot stands when a run starts
+    walls: [[x0, y0, x1, y1], ...]      # optional: the room's walls, their faces as segments (relocalisation reads them)
     landmarks:
       table:
         pose: [x, y, yaw]               # the footprint's centre and heading (its front is its local -y)
@@ -151,6 +152,7 @@ class LabMap:
     landmarks: dict[str, Landmark]
     person: PersonPlace | None
     source: str = ""
+    walls: tuple[tuple[float, float, float, float], ...] = ()
 
     def landmark(self, name: str) -> Landmark | None:
         return self.landmarks.get(name)
@@ -184,7 +186,7 @@ class LabMap:
 _LANDMARK_KEYS = {"pose": True, "half": True, "height": True, "approach": True, "look": True, "supports": False,
                   "zones": False, "inner": False, "openable": False, "panel": False, "kind": False}
 _PERSON_KEYS = {"pose": True, "look": True, "approach": False, "half": False}
-_TOP_KEYS = {"robot_start": True, "landmarks": True, "person": False}
+_TOP_KEYS = {"robot_start": True, "walls": False, "landmarks": True, "person": False}
 _FIX = "see the map format in vexm_bt/robot/lab_map.py"
 
 
@@ -208,7 +210,8 @@ def load_map(path: str | Path) -> LabMap:
     for key, node in r.pairs(lms_node, "landmarks"):
         landmarks[key.value] = r.landmark(key.value, node, key)
     person = r.person(top["person"]) if "person" in top and not r.is_null(top["person"]) else None
-    return LabMap(tuple(start), landmarks, person, src)
+    walls = r.walls(top["walls"]) if "walls" in top else ()
+    return LabMap(tuple(start), landmarks, person, src, walls)
 
 
 class _Reader:
@@ -319,6 +322,17 @@ class _Reader:
             panel=panel,
             line=(key or node).start_mark.line + 1,
         )
+
+    def walls(self, node: Node) -> tuple[tuple[float, float, float, float], ...]:
+        if self.is_null(node):
+            return ()
+        if not isinstance(node, SequenceNode):
+            self.fail(node, "walls must be a list of segments [x0, y0, x1, y1]", fix="write walls: [[x0, y0, x1, y1], ...]")
+        out = tuple(self.numbers(v, f"walls[{i}]", 4) for i, v in enumerate(node.value))
+        for i, (seg, v) in enumerate(zip(out, node.value)):
+            if math.dist(seg[:2], seg[2:]) < 1e-6:
+                self.fail(v, f"walls[{i}] has no length (its two ends are one point)", fix="give the wall's two ends")
+        return out
 
     def person(self, node: Node) -> PersonPlace:
         m = self.mapping(node, "person", _PERSON_KEYS)

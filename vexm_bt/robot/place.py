@@ -4,8 +4,10 @@ Why not from pixels: at the standoff of an approach (0.5-0.7 m) a door, a wall-s
 table edge fills the frame even with the head at its lowest tilt, so the image says "something
 flat and near", not which landmark it is (measured at the start spot, seeds 0-5: the door's
 detection probability 0.00-0.95, two of six frames one uniform grey; docs/vision.md). The robot's
-own place is what localisation is for; a base that stops short or ends turned away moves the
-odometry as it moves the robot, so these checks still see those faults. Everything about items,
+own place is what localisation is for: in the simulator a base that stops short or ends turned
+away moves the odometry as it moves the robot; on a robot, whose odometry does not see the wheels
+slip, the vision checks first match the depth against the map after every drive
+(vexm_bt/robot/relocalize.py), so these checks see those faults either way. Everything about items,
 hands, the person and containers stays with the visual stream.
 
 The readings are the simulator's ground-truth readings (:mod:`vexm_bt.sim.truth` takes its

@@ -55,12 +55,22 @@ def landmark_entry(prop: Prop) -> dict:
     return entry
 
 
+def walls(layout: Layout) -> list[list[float]]:
+    """The room's walls as the scene builds them (vexm_bt/sim/scene.py): their faces on the room's side, segments
+    [x0, y0, x1, y1]; the south wall in two, either side of the doorway."""
+    w, d = (v / 2 for v in layout.room["size"])
+    door = layout.props["door"]
+    left, right = door.x - door.spec.half[0] - 0.05, door.x + door.spec.half[0] + 0.05
+    return [[_r(v) for v in seg] for seg in ((-w, d, w, d), (w, -d, w, d), (-w, -d, -w, d), (-w, -d, left, -d), (right, -d, w, -d))]
+
+
 def lab_map(layout: Layout, person: Prop | None = None) -> dict:
-    """The map of a layout as plain data: robot_start, landmarks, person."""
+    """The map of a layout as plain data: robot_start, walls, landmarks, person."""
     person = person or layout.props["person"]
     facing = math.atan2(math.sin(person.yaw - math.pi / 2), math.cos(person.yaw - math.pi / 2))  # a prop's front is its -y
     return {
         "robot_start": [_r(v) for v in layout.robot],
+        "walls": walls(layout),
         "landmarks": {name: landmark_entry(prop) for name, prop in layout.landmarks().items()},
         "person": {"pose": [_r(person.x), _r(person.y), _r(facing)],
                    "look": [_r(v) for v in person.look_point()],

@@ -64,6 +64,16 @@ class World(abc.ABC):
         if self.vision is not None and folder is not None:
             self.vision.map_dir = Path(folder) / "mental_maps"
 
+    def check_notes(self) -> dict:
+        """What the world did to answer the checks since the last call, for the check's event: the relocalisations
+        of a robot's vision checks (``relocalized``: each fix's JSON, vexm_bt/robot/relocalize.py); {} if nothing."""
+        fixes = getattr(self.vision, "fixes", None)
+        if not fixes:
+            return {}
+        out = {"relocalized": [f.to_json() for f in fixes]}
+        fixes.clear()
+        return out
+
     def drain_faults(self) -> list[FaultRecord]:
         """The faults injected since the last call (for the run log)."""
         out, self.faults = self.faults, []

@@ -7,7 +7,12 @@ base's odometry, the arm's joints and fingers and the lab's map. A *check rig* g
 * :class:`RobotCheckRig`: a robot's drivers (:class:`~vexm_bt.robot.rig.RobotRig`), the arm's forward
   kinematics (:func:`vexm_bt.robot.body.grasp_point`) and the robot's map file (docs/robot-map.md). The
   camera gives frames at its own rate: a read waits for one taken after it began; a head move is polled
-  to its end (both block the tick, bounded by their timeouts).
+  to its end (both block the tick, bounded by their timeouts). Its odometry does not see the wheels slip:
+  after the base drove, the first look checks the pose against the map (:meth:`RobotCheckRig.localize`,
+  :mod:`vexm_bt.robot.relocalize`).
+
+Both have ``localize()``: what the rig did to know where the base stands before the checks look (None: nothing;
+the simulator's odometry is exact).
 
 :class:`CheckMap` is the part of the map the checks read: fixed footprints, container insides, supports
 and the lid and door panels.
@@ -16,6 +21,7 @@ and the lid and door panels.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 
 import numpy as np
@@ -26,10 +32,17 @@ from vexm_bt.errors import DriverError
 from vexm_bt.robot import body as rb
 from vexm_bt.robot.head import camera_pose
 from vexm_bt.robot.lab_map import LabMap
+from vexm_bt.robot.relocalize import Fix, MapField, confirm, depth_points, relocalize
+from vexm_bt.vision.geometry import CameraPose
 
 FRAME_TIMEOUT = 3.0  # s for the camera to give a frame newer than the last one read
 HEAD_TIMEOUT = 10.0  # s for the head to reach a look
 PANEL_STEP = 0.03  # m between the points sampled on a panel (as the simulator samples its own)
+# the sweep a relocalisation looks in: five views 60 degrees apart (the Xtion sees 58) cover all round but the
+# back, slightly down, where walls and furniture are within the depth sensor's 3.5 m
+SWEEP_PANS = tuple(math.radians(a) for a in (-120, -60, 0, 60, 120))
+SWEEP_TILT = math.radians(-15)
+RELOCALIZE_AFTER = 0.25  # m the base drove since the pose was last checked (a turn in place does not slip far)
 
 
 @dataclasses.dataclass
@@ -141,6 +154,9 @@ class SimCheckRig:
     def look_point(self, name: str) -> np.ndarray | None:
         return self.lab.look_point(name)
 
+    def localize(self) -> Fix | None:
+        return None  # the simulated base's odometry is its pose: a slip moves both
+
 
 class HandRecord:
     """An arm driver that notes where the grasp point was (world frame) when the fingers were last told to close
@@ -176,6 +192,10 @@ class RobotCheckRig:
         self.head_limits = self.dev.head.limits
         self._look_point = look_point
         self._last: Frame | None = None
+        lab_map = rig.map
+        marks = [lm.rect for n, lm in lab_map.landmarks.items() if n != "floor"]
+        self.field = MapField(lab_map.walls, marks) if (lab_map.walls or marks) else None
+        self._checked_at: tuple[float, float] | None = None  # the raw odometry where the pose was last checked
 
     def intrinsics(self) -> Intrinsics:
         return (self._last or self.dev.camera.read()).intrinsics
@@ -242,3 +262,36 @@ class RobotCheckRig:
             return self.to_world((1.0, 0.0, 0.0))
         return self._look_point(name)
 
+    def localize(self) -> Fix | None:
+        """Where the base drove RELOCALIZE_AFTER or more since its pose was last checked (or never was), check it
+        against the map (:mod:`vexm_bt.robot.relocalize`): in the current view if that pins it down (one frame),
+        else in a sweep of the head (SWEEP_PANS) matched at any heading near the odometry's place; a sure fix
+        becomes the localizer's pose. The head returns to where it was. None where there was nothing to do."""
+        odo = self.dev.base.odometry()
+        if self.field is None or (self._checked_at is not None and math.dist(self._checked_at, (odo.x, odo.y)) < RELOCALIZE_AFTER):
+            return None
+        self._checked_at = (odo.x, odo.y)
+        fix = confirm(self.field, self._view_points(), self.odometry())
+        if fix is not None:
+            return dataclasses.replace(fix, views=1)
+        back_to = self.head()
+        lim = self.head_limits
+        pans = sorted((float(np.clip(p, lim.pan_min, lim.pan_max)) for p in SWEEP_PANS), reverse=back_to[0] > 0)
+        points = []
+        try:
+            for pan in pans:  # from the end nearer the head's pan
+                self.move_head(pan, float(np.clip(SWEEP_TILT, lim.tilt_min, lim.tilt_max)))
+                points.append(self._view_points())
+        finally:
+            self.move_head(*back_to)
+        fix = dataclasses.replace(relocalize(self.field, np.concatenate(points), self.odometry()), views=len(pans))
+        if fix.pose is not None:
+            self.rig.localizer.calibrate(fix.pose)
+        return fix
+
+    def _view_points(self) -> np.ndarray:
+        """The floor-plane points (base frame) of walls and furniture in a new frame."""
+        frame = self.read_frame()
+        k = frame.intrinsics
+        eye, fwd, up = self.camera_in_base()
+        return depth_points(frame.depth, CameraPose(k.fx, k.fy, k.cx, k.cy, eye, fwd, up))

@@ -12,8 +12,9 @@ it is about: the robot's own hand (where the arm's forward kinematics puts it), 
 stream last saw it, else the landmark the check puts it on or in), a landmark (where the map has
 it) or the person (where they were last seen); then the head turns back (or to an item it found).
 Every head move goes through the pan-tilt driver. The robot's own place (CloseTo and InFront of a
-mapped landmark) is read from the base's odometry against the map (vexm_bt/robot/place.py says why),
-and its hand's state partly from the arm (where the fingers closed, whether they are open: see
+mapped landmark) is read from the base's pose against the map (vexm_bt/robot/place.py says why): on a
+robot, whose odometry does not see the wheels slip, the first look after the base drove checks that
+pose against the map in the depth of a sweep of the head (the rig's ``localize``), and its hand's state partly from the arm (where the fingers closed, whether they are open: see
 ``_held_values``). Nothing here reads the simulator's ground truth (the look points come from the
 robot's map, its odometry, its arm and what the stream saw).
 """
@@ -56,6 +57,8 @@ CENTRE_SHIFT = 0.06  # m: the most an item's middle lies behind the median of th
 HAND_REACH = 0.8  # m from where a person stands that their hand can be
 ITEM_WIDTH = 0.04  # m: the least width of a held item (a screwdriver's handle), likewise
 NO_DEPTH = 0.5  # the share of a box's centre without depth from which the object is nearer than the sensor reads
+NEAR_SLACK = 0.05  # m beyond the sensor's least range that an item without depth may still lie
+BACKGROUND_GAP = 0.05  # m: segmented points this much deeper than the box's centre reads are what lies behind the item
 DROP_REACH = 0.2  # m from where the fingers opened over a container that what they let go of lands (it tips, it rolls)
 MIN_LYING = 40  # depth pixels of something lying in a container's inside: a spanner at 1.3 m fills some 600
 LYING_P = 0.8  # what that depth says of the item let go lying there: something does, whatever the detector missed
@@ -87,6 +90,7 @@ class VisionChecks:
         self.insides = self.map.insides
         self.panels = self.map.panels
         self._furniture = None  # the fixed furniture as the search environment's boxes, built at the first search
+        self.fixes: list = []  # the rig's relocalisations since the world last drained them (vexm_bt/robot/relocalize.py)
         if stream is not None:  # the arm's joints say where the robot's own hand is (its kinematics)
             stream.own_hand = rig.own_hand
             stream.own_hand_empty = lambda: rig.arm_state().holds_nothing  # and its fingers whether it holds nothing
@@ -102,6 +106,12 @@ class VisionChecks:
         name = f"{self.maps_written:04d}-{tag}.png"
         cv2.imwrite(str(self.map_dir / name), image[:, :, ::-1])
         self.maps_written += 1
+
+    def _localize(self) -> None:
+        """Before looking: where the base stands, if the rig must check it (it drove since; see check_rig.py)."""
+        fix = self.rig.localize()
+        if fix is not None:
+            self.fixes.append(fix)
 
     def new_state(self, acting_on: Sequence[str] = ()) -> None:
         """The world changed: the buffer starts afresh. ``acting_on``: the arguments of the step that acts now (a
@@ -134,17 +144,28 @@ class VisionChecks:
         return channel
 
     def _remember(self, perception) -> None:
-        """Where each item in view is, in the world: the centre of its back-projected points, by the odometry."""
+        """Where each item in view is, in the world: the centre of its back-projected points, by the odometry (or,
+        nearer than the depth sensor reads, where its box puts it on its support: :meth:`_resting_too_near`)."""
         if perception is None:
             return
         rig = self.rig
         for name, obj in perception.objects.items():
-            if name not in LANDMARKS and name not in ("robothand", "hand") and obj.prob >= 0.5 and obj.geometry.has_points:
+            if name in LANDMARKS or name in ("robothand", "hand") or obj.prob < 0.5:
+                continue
+            camera = perception.pose
+            near = self._resting_too_near(obj, camera)
+            if near is None:
+                near = self._before_its_points(obj, camera)
+            if near is not None:  # its points are the surface behind it
+                self.seen[name] = self.centres[name] = near
+            elif obj.geometry.has_points:
                 self.seen[name] = rig.to_world(np.median(obj.geometry.points, axis=0))
                 self.centres[name] = rig.to_world(_centre_behind(obj.geometry.points, perception.pose.eye))
-                self.seen_p[name] = obj.prob
-                if name == self.let_go:
-                    self.let_go_seen = self.seen[name]
+            else:
+                continue
+            self.seen_p[name] = obj.prob
+            if name == self.let_go:
+                self.let_go_seen = self.seen[name]
         # the person (the surest reading of where they stand) and their hand, for the skills that go to them: the
         # hand by the ray reading of _point_towards (held out to the robot it is often nearer than the sensor
         # reads), and only within HAND_REACH of the person seen with it (the robot's own hand read as a person's
@@ -157,6 +178,63 @@ class VisionChecks:
             if point is not None and float(np.hypot(*(point - points[0])[:2])) <= HAND_REACH:
                 self.located["hand"] = rig.to_world(point)
         self.located_at = time.monotonic()
+
+    def _resting_too_near(self, obj, camera: CameraPose) -> np.ndarray | None:
+        """The middle of an item resting on a mapped support nearer than the depth sensor reads (world point), from
+        its box alone; None where it is not. Most of its box's centre reads no depth, and the ray through the
+        middle of the box's bottom edge meets a support (the map's, the floor's) within the sensor's least range:
+        there its front rests. Its height is where the ray through the top edge passes above that, its middle half
+        its depth behind (:meth:`_half_depth_behind`). At the standoff of an approach a cup at the table's front edge lay
+        0.75 m from the camera, and the points in its box were the table top 18 cm behind it (the grasp closed
+        there); a hammer at the shelf's edge, the shelf's back."""
+        x0, y0, x1, y1 = obj.box
+        if obj.centre_depth[1] < NO_DEPTH or y1 >= camera.cy * 2 - 1:  # depth read, or its bottom out of the picture
+            return None
+        u = np.array([0.5 * (x0 + x1)])
+        ray = camera.back_project(u, np.array([y1]), np.array([1.0]))[0] - camera.eye  # base frame, 1 m axial
+        if ray[2] >= -1e-6:
+            return None
+        best = None
+        for supports, _ in self.map.landmarks.values():
+            for sup in supports:
+                t = (sup.z - camera.eye[2]) / ray[2]
+                hit = camera.eye + t * ray
+                wx, wy = self.rig.to_world(hit)[:2]
+                if t > 0 and sup.rect.contains(float(wx), float(wy), 0.02) and (best is None or t < best[0]):
+                    best = (t, hit, sup.z)
+        if best is None or float(np.linalg.norm(best[1] - camera.eye)) > DEPTH_RANGE[0] + NEAR_SLACK:
+            return None
+        t, front, z0 = best
+        flat = float(np.hypot(*(front - camera.eye)[:2]))
+        top = camera.back_project(u, np.array([y0]), np.array([1.0]))[0] - camera.eye
+        height = float(np.clip(camera.eye[2] + top[2] * flat / max(float(np.hypot(*top[:2])), 1e-6) - z0, 0.01, 0.4))
+        return self._half_depth_behind(obj.box, camera, front, t, z0 + 0.5 * height)
+
+    def _before_its_points(self, obj, camera: CameraPose) -> np.ndarray | None:
+        """The middle of an item whose box's centre reads clearly nearer than its segmented points (world point): the
+        segmentation settled on what lies behind it (re-aimed at the cup of seed 4's lab, 0.81 m off, its points
+        were the table top 10 cm behind, where the grasp closed on nothing). Its front is the box's centre at the
+        depth read there, its middle half its depth behind (:meth:`_half_depth_behind`). None where the two agree."""
+        depth, holes = obj.centre_depth
+        if holes >= NO_DEPTH or depth <= 0 or not obj.geometry.has_points:
+            return None
+        behind = float(np.median((obj.geometry.points - camera.eye) @ camera.forward))
+        if behind <= depth + BACKGROUND_GAP:
+            return None
+        front = _box_centre_at(camera, obj.box, depth)
+        return self._half_depth_behind(obj.box, camera, front, depth)
+
+    def _half_depth_behind(self, box, camera: CameraPose, front: np.ndarray, axial: float, z: float | None = None) -> np.ndarray:
+        """The world point half the item's depth behind the base-frame point ``front``, along the line of sight on the
+        floor plane; at height ``z`` where given. Its depth: the lesser of its box's width and height at ``axial``
+        depth (a cup is as deep as it is wide; a hammer lying across the view is wide, not deep), at most
+        2 * CENTRE_SHIFT."""
+        x0, y0, x1, y1 = box
+        half_width = min(0.5 * min((x1 - x0) / camera.fx, (y1 - y0) / camera.fy) * axial, CENTRE_SHIFT)
+        along = (front - camera.eye)[:2]
+        along = along / max(float(np.hypot(*along)), 1e-6)
+        middle = np.array([front[0] + half_width * along[0], front[1] + half_width * along[1], front[2] if z is None else z])
+        return self.rig.to_world(middle)
 
     def _look_point(self, focus: str, atoms: Sequence[Atom]) -> np.ndarray | None:
         if focus == "robothand":
@@ -194,6 +272,7 @@ class VisionChecks:
         hold there are read again, each group in a view of what they are about (the own hand, a landmark,
         the person), then the head turns back, or to where an item the check looked for was found (a grasp
         reaches for what the camera sees). What is expected absent and not in view counts as absent."""
+        self._localize()
         self._fill()
         self._note_grasp()  # before this view's sightings move the held item's last-seen place to the hand
         first = self.stream.open_channel(atoms)
@@ -554,6 +633,7 @@ class VisionChecks:
         """p(target | phi) in a fresh view (a search step moved the camera), where the head points: a search step
         looks, it does not turn the head to where the target was last seen (that is the check's re-aim)."""
         atom = Atom("found", ("robot", target))
+        self._localize()
         self.last = self._read_view([atom])
         p = self.last.V.get(atom, 0.0)
         self._write_map(f"search-{target}")
@@ -612,6 +692,7 @@ class VisionChecks:
 
     def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
         """The probability of every sensed atom about ``names`` over the objects in view."""
+        self._localize()
         self._fill()
         perception = self.stream.perceive()
         atoms = candidate_atoms(names, perception.objects)
