@@ -14,8 +14,8 @@ it) or the person (where they were last seen); then the head turns back (or to a
 Every head move goes through the pan-tilt driver. The robot's own place (CloseTo and InFront of a
 mapped landmark) is read from the base's pose against the map (vexm_bt/robot/place.py says why): on a
 robot, whose odometry does not see the wheels slip, the first look after the base drove checks that
-pose against the map in the depth of a sweep of the head (the rig's ``localize``), and its hand's state partly from the arm (where the fingers closed, whether they are open: see
-``_held_values``). Nothing here reads the simulator's ground truth (the look points come from the
+pose against the map in the depth (the rig's ``localize``), and its hand's state partly from the arm
+(where the fingers closed, whether they are open: see ``_held_values``). Nothing here reads the simulator's ground truth (the look points come from the
 robot's map, its odometry, its arm and what the stream saw).
 """
 
@@ -144,8 +144,9 @@ class VisionChecks:
         return channel
 
     def _remember(self, perception) -> None:
-        """Where each item in view is, in the world: the centre of its back-projected points, by the odometry (or,
-        nearer than the depth sensor reads, where its box puts it on its support: :meth:`_resting_too_near`)."""
+        """Where each item in view is, in the world: the centre of its back-projected points, by the odometry; or
+        where its box puts it, when those points are the surface behind it (:meth:`_resting_too_near`,
+        :meth:`_before_its_points`)."""
         if perception is None:
             return
         rig = self.rig

@@ -1,0 +1,34 @@
+"""Where the vision checks place an item they see (vexm_bt/worlds/sim_vision.py, VisionChecks._remember): from its
+points, or from its box where those are the surface behind it (nearer than the depth sensor reads, or the
+segmentation settled on the background). Rendered in the simulator, models as committed; the truth is where the
+simulator's closing fingers take the item (Lab.grasp_point)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from vexm_bt.worlds.sim import SimConfig, SimWorld  # noqa: E402
+
+
+@pytest.mark.parametrize(("seed", "item", "where", "front"), [
+    (4, "cup", "table", False),  # at the table's front edge, 0.75 m from the camera: no depth on it
+    (3, "hammer", "shelf", True),  # at the shelf's edge
+    (1, "cup", "table", False),  # read in depth: placed from its points, as before
+])
+def test_an_item_at_the_approach_is_placed_where_the_fingers_take_it(seed, item, where, front):
+    world = SimWorld(SimConfig(seed=seed, checks="vision"))
+    try:
+        lab = world.lab
+        lab.scene.robot.set_pose(*lab.scene.layout.props[where].approach_pose())
+        lab.scene.sync()
+        checks = world.vision
+        checks._turn_to(np.asarray(lab.look_point(where)))
+        assert checks.target_probability(item) >= 0.5
+        grip = lab.grasp_point(item, front)
+        assert float(np.hypot(*(checks.centres[item] - grip)[:2])) < 0.04, (checks.centres[item], grip)
+        assert abs(float(checks.centres[item][2] - grip[2])) < 0.06
+    finally:
+        world.close()
