@@ -42,8 +42,8 @@ SIGMA = (0.2, 0.05)  # m: the coarse and the fine field's spread
 INLIER = 0.08  # m: a point this near the map lies on it
 MIN_POINTS = 120  # fewer points than this say too little
 MIN_FIT = 0.6  # the least share of points on the map for a fix (right poses fit 0.86-1.0 in the served lab)
-CLEARLY = 0.08  # a fix must place this much more of the points on the map than the odometry's pose does
-NUDGE = 0.03  # ... and a small correction this much more (else the refinement drifts along a wall for nothing)
+CLEARLY = 0.08  # a fix must place this much more of the points on the map than the odometry's pose does, a small
+# correction too: a view registered a little off (the head still settling) let the refinement drift the pose 12 cm
 DISTINCT = (0.3, math.radians(15))  # m, rad: poses farther apart than either are different answers
 CLEARANCE = 0.15  # m from every wall and footprint that the base's centre stands (it cannot stand in a table)
 AMBIGUOUS = 0.93  # a different pose fitting this share of the best's points: the view does not tell which
@@ -250,11 +250,10 @@ def relocalize(field: MapField, points: np.ndarray, odometry: Sequence[float], c
     runner_up = max((fits[i] for i in order[1:] if _distinct(refined[i], pose)), default=0.0)
     if fit < MIN_FIT:
         return Fix(None, fit, odometry_fit, runner_up, len(points), f"the view does not match the map ({fit:.0%} of the points on it)")
-    if not _distinct(pose, odometry):  # the odometry was about right: a small correction, where it fits better
-        keep = pose if fit >= field.fit(points, odometry) + NUDGE else odometry
-        return Fix(tuple(float(v) for v in keep), fit, odometry_fit, runner_up, len(points))
     if fit < odometry_fit + CLEARLY:  # nothing fits clearly better than where the odometry says: keep that
         return Fix(odometry, odometry_fit, odometry_fit, runner_up, len(points))
+    if not _distinct(pose, odometry):  # the odometry was about right: the small correction
+        return Fix(tuple(float(v) for v in pose), fit, odometry_fit, runner_up, len(points))
     if runner_up >= AMBIGUOUS * fit:
         return Fix(None, fit, odometry_fit, runner_up, len(points),
                    f"two poses fit the view alike ({fit:.0%} and {runner_up:.0%} of the points)")

@@ -281,6 +281,7 @@ class RobotCheckRig:
         try:
             for pan in pans:  # from the end nearer the head's pan
                 self.move_head(pan, float(np.clip(SWEEP_TILT, lim.tilt_min, lim.tilt_max)))
+                self.read_frame()  # the first frame after a move may have been taken as the head settled
                 points.append(self._view_points())
         finally:
             self.move_head(*back_to)
