@@ -192,9 +192,8 @@ class RobotCheckRig:
         self.head_limits = self.dev.head.limits
         self._look_point = look_point
         self._last: Frame | None = None
-        lab_map = rig.map
-        marks = [lm.rect for n, lm in lab_map.landmarks.items() if n != "floor"]
-        self.field = MapField(lab_map.walls, marks) if (lab_map.walls or marks) else None
+        marks = list(self.map.footprints.values())  # the fixed landmarks' footprints, as the checks read them
+        self.field = MapField(rig.map.walls, marks) if (rig.map.walls or marks) else None
         self._checked_at: tuple[float, float] | None = None  # the raw odometry where the pose was last checked
 
     def intrinsics(self) -> Intrinsics:
