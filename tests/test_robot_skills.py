@@ -469,8 +469,9 @@ def test_vision_checks_on_the_robot_fill_the_buffer_then_answer_and_place_what_t
     world = RobotWorld(rig, checks="vision", stream=stream)
     atoms = [Atom("on", ("cup", "table")), Atom("holding", ("robot", "cup"))]
     assert not world.perceives_all  # what the camera does not show, a repair keeps (oracle checks tell everything)
-    assert world.look(atoms, [True, False]) is None  # the checks read their frames as they answer
-    assert world.check(atoms, [True, False]) == [1.0, 0.0]
+    look = world.look(atoms, [True, False])  # the check reads its frames in a goal of its own
+    assert look.wait(5.0) is GoalStatus.SUCCEEDED
+    assert world.check(atoms, [True, False]) == [1.0, 0.0]  # the look's answer
     assert len(stream.frames) == 2  # the buffer filled (each frame read newer than the last)
     cup = world.poses.item("cup")  # where the stream saw it, placed in the world by the odometry
     assert cup == pytest.approx(body.to_world(TABLE_STANCE, (1.2, 0.0, 0.8)))

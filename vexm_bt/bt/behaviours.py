@@ -60,6 +60,7 @@ class Check(RuntimeBehaviour):
         self._monitor_phase = "post" if phase == "goal" else phase
 
     _look: GoalHandle | None = None
+    _looked_s = 0.0  # how long the look ran where it answered the check itself (a robot's vision check in its thread)
 
     def initialise(self) -> None:
         # a world that must look first (turn the head, wait for a fresh view) returns a goal: RUNNING till it ends
@@ -72,11 +73,13 @@ class Check(RuntimeBehaviour):
             if look.poll() is GoalStatus.RUNNING:
                 self.feedback_message = f"looking: {look.name}"
                 return Status.RUNNING
+            self._looked_s = getattr(look, "elapsed_s", 0.0)
             self._look = None  # done (or it could not look: the answer is what is seen as it is)
         rt.stats["checks"] += 1
         started = time.perf_counter()
         probabilities = rt.world.check(self._atoms, self._expected) if self._atoms else []
-        sense_s = time.perf_counter() - started
+        sense_s = time.perf_counter() - started + self._looked_s
+        self._looked_s = 0.0
         loss = condition_loss(probabilities, self._negated)
         row = self.monitor.update(self.index, self._monitor_phase, loss)
         search = self.monitor.search_needed(self.index, self._monitor_phase)

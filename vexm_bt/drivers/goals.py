@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 import threading
+import time
 from collections.abc import Callable
 
 
@@ -132,3 +133,52 @@ class PhasedGoal(GoalHandle):
     def _cancel(self) -> None:
         if self.current is not None:
             self.current.cancel()
+
+
+class Stopped(Exception):
+    """Raised inside a :class:`WorkerGoal`'s work at its next wait once the goal was cancelled."""
+
+
+class WorkerGoal(GoalHandle):
+    """Work that waits on devices as it goes (a check that turns the head and reads frames) run in a thread of its
+    own, so that the tick polls it as it polls any goal and the tree stays live meanwhile.
+
+    ``work(stop)`` is handed an event that ``cancel()`` sets: its waits end on it (raising :class:`Stopped`).
+    What it returns is ``result``; what it raises is ``error`` (the goal fails), for the caller to raise where a
+    blocking call would have. ``cancel()`` waits up to ``join_s`` for the work to end, so that no device command
+    of it comes after the caller stops the devices.
+    """
+
+    def __init__(self, name: str, work: Callable[[threading.Event], object], join_s: float = 2.0):
+        super().__init__(name)
+        self.stop = threading.Event()
+        self.result: object = None
+        self.error: BaseException | None = None
+        self.join_s = join_s
+        self.elapsed_s = 0.0  # how long the work ran (once it ended)
+        self._work = work
+        self._thread = threading.Thread(target=self._run, name=f"goal: {name}", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        started = time.perf_counter()
+        try:
+            self.result = self._work(self.stop)
+            self.elapsed_s = time.perf_counter() - started
+        except Stopped:
+            return  # cancelled: the status says so already
+        except BaseException as exc:  # handed to the caller's thread (see error)
+            self.error = exc
+            self.fail(str(exc) or type(exc).__name__)
+            return
+        self.succeed()
+
+    def wait(self, timeout: float | None = None) -> GoalStatus:
+        """Block until the work ends (or ``timeout``): for callers that are not ticking."""
+        self._thread.join(timeout)
+        return self.status
+
+    def _cancel(self) -> None:
+        self.stop.set()
+        if threading.current_thread() is not self._thread:
+            self._thread.join(self.join_s)

@@ -11,7 +11,6 @@ import math
 import time
 from collections.abc import Callable
 
-from vexm_bt.atoms import Atom
 from vexm_bt.drivers.goals import GoalHandle, GoalStatus
 from vexm_bt.records import SearchHandle
 from vexm_bt.robot.motion import DriveGoal, move_head
@@ -42,37 +41,46 @@ def scan_script():
 
 
 class FreshView(GoalHandle):
-    """Wait for a percept that arrived after this goal started (so it shows the world after the last move)."""
+    """Wait for a percept that arrived after this goal started (so it shows the world after the last move);
+    ``then()``, where given, is called once it has (or the wait timed out) and its value is ``result``."""
 
-    def __init__(self, stamp: Callable[[], float | None], timeout: float = 1.5, name: str = "fresh view"):
+    def __init__(self, stamp: Callable[[], float | None], timeout: float = 1.5, name: str = "fresh view",
+                 then: Callable[[], object] | None = None):
         super().__init__(name)
         self.stamp, self.after = stamp, time.monotonic()
         self.deadline = self.after + timeout
-        self.timeout = timeout
+        self.timeout, self.then = timeout, then
+        self.result: object = None
 
     def _poll(self) -> None:
         got = self.stamp()
-        if got is not None and got > self.after:
+        fresh = got is not None and got > self.after
+        if not fresh and time.monotonic() <= self.deadline:
+            return
+        if self.then is not None:
+            self.result = self.then()
+        if fresh:
             self.succeed()
-        elif time.monotonic() > self.deadline:
+        else:
             self.fail(f"no new percept within {self.timeout} s")
 
 
 class RobotScan(SearchHandle):
-    """The scan through the drivers; ``seen(target)`` is p(target in view) now, ``perceive`` what is seen about it."""
+    """The scan through the drivers; ``sight(target)`` is one look: a goal whose ``result`` is (p(target in view),
+    what is perceived about it where it is seen), taken after the last move."""
 
     policy = "scan"
 
-    def __init__(self, robot, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]],
-                 seen: Callable[[str], float], stamp: Callable[[], float | None]):
+    def __init__(self, robot, target: str, budget: int,
+                 sight: Callable[[str], GoalHandle]):
         super().__init__(target, budget)
-        self.robot, self.perceive, self.seen, self.stamp = robot, perceive, seen, stamp
+        self.robot, self.sight = robot, sight
         self.script = scan_script()
         # the arm held out (after a grasp, a lift or a hand-over) hides the floor in front of the base, where a
         # slipped or dropped item lies: fold it first (a later plan lowers a stowed arm again at no cost)
         self.stowing: GoalHandle | None = robot.stow()()
         # look before moving: it may be in view already (after the fold, in a view newer than it)
-        self.current: GoalHandle | None = FreshView(stamp) if self.stowing is None else None
+        self.current: GoalHandle | None = sight(target) if self.stowing is None else None
         self.looking = True
 
     def _move(self) -> GoalHandle:
@@ -94,7 +102,7 @@ class RobotScan(SearchHandle):
             if status is not GoalStatus.SUCCEEDED:
                 self.fail(f"search: stowing the arm: {self.stowing.reason}")
                 return
-            self.stowing, self.current = None, FreshView(self.stamp)  # a view after the arm moved
+            self.stowing, self.current = None, self.sight(self.target)  # a view after the arm moved
             return
         status = self.current.poll()
         if status is GoalStatus.RUNNING:
@@ -103,10 +111,16 @@ class RobotScan(SearchHandle):
             self.fail(f"search step {self.last_action}: {self.current.reason}")
             return
         if self.looking:
-            p = self.seen(self.target)
+            error = getattr(self.current, "error", None)
+            if error is not None:
+                raise error  # what the look raised in its thread (a camera gone quiet), as a look in the tick would
+            if self.current.result is None:  # it could not look (cancelled)
+                self.fail(f"search: the look ended: {self.current.reason}")
+                return
+            p, perceived = self.current.result
             self.target_probability = p
             if p >= 0.5:
-                self.perceived = self.perceive([self.target])
+                self.perceived = perceived
                 self.succeed()
                 return
             if self.steps >= self.budget:
@@ -120,7 +134,7 @@ class RobotScan(SearchHandle):
             self.current = after
             return
         self.steps += 1
-        self.current, self.looking = FreshView(self.stamp), True
+        self.current, self.looking = self.sight(self.target), True
 
     def _cancel(self) -> None:
         for goal in (self.stowing, self.current):

@@ -7,7 +7,9 @@ base's odometry, the arm's joints and fingers and the lab's map. A *check rig* g
 * :class:`RobotCheckRig`: a robot's drivers (:class:`~vexm_bt.robot.rig.RobotRig`), the arm's forward
   kinematics (:func:`vexm_bt.robot.body.grasp_point`) and the robot's map file (docs/robot-map.md). The
   camera gives frames at its own rate: a read waits for one taken after it began; a head move is polled
-  to its end (both block the tick, bounded by their timeouts). Its odometry does not see the wheels slip:
+  to its end (bounded by their timeouts; the robot world runs a check in a thread of its own, a
+  :class:`~vexm_bt.drivers.goals.WorkerGoal`, and these waits end when it is cancelled: ``stop``). Its
+  odometry does not see the wheels slip:
   after the base drove, the first look checks the pose against the map (:meth:`RobotCheckRig.localize`,
   :mod:`vexm_bt.robot.relocalize`).
 
@@ -27,7 +29,7 @@ import time
 import numpy as np
 
 from vexm_bt.drivers.base import Arm, ArmState, Frame, Intrinsics
-from vexm_bt.drivers.goals import GoalHandle
+from vexm_bt.drivers.goals import GoalHandle, Stopped
 from vexm_bt.errors import DriverError
 from vexm_bt.robot import body as rb
 from vexm_bt.robot.head import camera_pose
@@ -195,6 +197,10 @@ class RobotCheckRig:
         marks = list(self.map.footprints.values())  # the fixed landmarks' footprints, as the checks read them
         self.field = MapField(rig.map.walls, marks) if (rig.map.walls or marks) else None
         self._checked_at: tuple[float, float] | None = None  # the raw odometry where the pose was last checked
+        self.stop = None  # the event of the worker goal looking now (set: it was cancelled; its waits end), or None
+
+    def _stopped(self) -> bool:
+        return self.stop is not None and self.stop.is_set()
 
     def intrinsics(self) -> Intrinsics:
         return (self._last or self.dev.camera.read()).intrinsics
@@ -208,6 +214,8 @@ class RobotCheckRig:
         deadline = time.monotonic() + FRAME_TIMEOUT
         stale = self.dev.camera.read().stamp
         while True:
+            if self._stopped():
+                raise Stopped("the look was cancelled")
             frame = self.dev.camera.read()
             if frame.stamp != stale:
                 self._last = frame
@@ -225,9 +233,14 @@ class RobotCheckRig:
         return rb.head_angles(rb.to_base(self.odometry(), point))
 
     def move_head(self, pan: float, tilt: float) -> None:
+        if self._stopped():
+            raise Stopped("the look was cancelled")
         goal = self.dev.head.move_to(pan, tilt)
         deadline = time.monotonic() + HEAD_TIMEOUT
         while not goal.poll().done:
+            if self._stopped():
+                goal.cancel()  # the head halts where it is
+                raise Stopped("the look was cancelled")
             if time.monotonic() > deadline:
                 goal.cancel()
                 break

@@ -8,6 +8,11 @@ and map (:class:`~vexm_bt.worlds.check_rig.RobotCheckRig`); where they last saw 
 and the person's hand are the poses the skills go to. The search is the scripted scan through the head
 and the base.
 
+A vision check turns the head, reads frames and may sweep the head to find the base on the map: seconds on
+a robot. It runs as a goal (:meth:`RobotWorld.look`, a :class:`~vexm_bt.drivers.goals.WorkerGoal`: a thread
+of its own), so the tree ticks on meanwhile (the live view, a lost device, Ctrl-C) and a check preempted
+stops its head where it is; so does each look of the search. One use of the vision checks at a time.
+
 Where the backend injects faults and tells of them (``fault_feed``, :mod:`vexm_bt.robot.faults`),
 each action ends once its faults are in, and they are drained as the sim world's are; with oracle
 checks what the robot sees of the lab includes where it stands (the truth's pose of the base),
@@ -17,11 +22,11 @@ so a repair also repairs the pose a slip of the wheels left wrong in the odometr
 from __future__ import annotations
 
 import dataclasses
-import time
+import threading
 from collections.abc import Sequence
 
 from vexm_bt.atoms import Atom
-from vexm_bt.drivers.goals import GoalHandle
+from vexm_bt.drivers.goals import GoalHandle, GoalStatus, WorkerGoal
 from vexm_bt.errors import VexmError
 from vexm_bt.planning.steps import Step
 from vexm_bt.records import FaultRecord, SearchHandle
@@ -74,6 +79,8 @@ class RobotWorld(World):
         self.fault_feed = fault_feed
         self._step = ""  # the step acting now: the faults drained at its end are its
         self.vision = None
+        self._busy = threading.Lock()  # one use of the vision checks at a time (a look's thread, or a call here)
+        self._looked: tuple | None = None  # ((atoms, expected), goal) of the look whose answer check() takes
         devices = rig.devices
         if checks == "vision":
             if rig.devices.camera is None:
@@ -127,29 +134,62 @@ class RobotWorld(World):
         return super().drain_faults()
 
     def search(self, target: str, budget: int) -> SearchHandle:
-        # a look waits for a truth message newer than the last move; the vision checks read newer frames themselves
-        stamp = time.monotonic if self.vision is not None else self.perception.stamp
-        return RobotScan(self.robot, target, budget, self.perceive_about, self._seen, stamp)
+        return RobotScan(self.robot, target, budget, self._sight)
+
+    def _sight(self, target: str) -> GoalHandle:
+        """One look of the search: a goal whose ``result`` is (p(target in view), what is perceived about it where
+        p >= 0.5). Oracle: after a truth message newer than the last move; vision: the frames read in its thread."""
+        if self.vision is None:
+            return FreshView(self.perception.stamp, then=lambda: self._sighted(target))
+        return self._worker(f"look for {target}", self._sighted, target)
+
+    def _sighted(self, target: str) -> tuple[float, dict[Atom, float]]:
+        p = self._seen(target)
+        return p, (self._perceive_about([target]) if p >= 0.5 else {})
 
     # ------------------------------------------------------------ looking
+    def _worker(self, name: str, fn, *args) -> WorkerGoal:
+        """``fn(*args)`` on the vision checks, in a thread of its own (see the module's docstring)."""
+        def work(stop: threading.Event):
+            with self._busy:
+                self.vision.rig.stop = stop
+                try:
+                    return fn(*args)
+                finally:
+                    self.vision.rig.stop = None
+        return WorkerGoal(name, work)
+
     def look(self, atoms: Sequence[Atom], expected: Sequence[bool]) -> GoalHandle | None:
-        if self.vision is not None:
-            return None  # the vision checks read new frames, and turn the head, as they answer
-        return FreshView(self.perception.stamp)
+        if self.vision is None:
+            return FreshView(self.perception.stamp)
+        goal = self._worker("look at " + ", ".join(map(str, atoms)), self._sense, atoms, expected)
+        self._looked = ((tuple(atoms), tuple(expected)), goal)
+        return goal
 
     def check(self, atoms: Sequence[Atom], expected: Sequence[bool]) -> list[float]:
+        looked, self._looked = self._looked, None
+        if looked is not None and looked[0] == (tuple(atoms), tuple(expected)):
+            goal = looked[1]
+            if goal.status is GoalStatus.SUCCEEDED:
+                return goal.result
+            if goal.error is not None:
+                raise goal.error  # what the check would have raised answering at once (a camera gone quiet)
         return self.sense(atoms, expected)
 
     def sense(self, atoms: Sequence[Atom], expected: Sequence[bool] | None = None) -> list[float]:
         if self.vision is not None:
-            out = self.vision.sense(atoms, expected)
-            if any(a == Atom("found", ("robot", "person")) and p >= 0.5 for a, p in zip(atoms, out)):
-                self.poses.see_person()
-            return out
+            with self._busy:
+                return self._sense(atoms, expected)
         now = self.perception.atoms() or frozenset()
         if Atom("found", ("robot", "person")) in now:
             self.poses.see_person()
         return [1.0 if a in now else 0.0 for a in atoms]
+
+    def _sense(self, atoms: Sequence[Atom], expected: Sequence[bool] | None) -> list[float]:
+        out = self.vision.sense(atoms, expected)
+        if any(a == Atom("found", ("robot", "person")) and p >= 0.5 for a, p in zip(atoms, out)):
+            self.poses.see_person()
+        return out
 
     def _seen(self, target: str) -> float:
         if self.vision is not None:
@@ -160,6 +200,12 @@ class RobotWorld(World):
         return 1.0 if seen else 0.0
 
     def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
+        if self.vision is not None:
+            with self._busy:
+                return self.vision.perceive_about(names)
+        return self._perceive_about(names)
+
+    def _perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
         if self.vision is not None:
             return self.vision.perceive_about(names)
         self._relocalize()
