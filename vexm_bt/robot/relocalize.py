@@ -53,12 +53,12 @@ CONFIRM_MOVES = ((0.3, 0.0, 0.0), (-0.3, 0.0, 0.0), (0.0, 0.3, 0.0), (0.0, -0.3,
                  (0.0, 0.0, math.radians(8)), (0.0, 0.0, -math.radians(8)))  # m along, m across the heading, rad
 
 
-def depth_points(depth: np.ndarray, camera, stride: int = 2, depth_range=(0.0, math.inf)) -> np.ndarray:
+def depth_points(depth: np.ndarray, camera, stride: int = 2) -> np.ndarray:
     """(n, 2) floor-plane points (base frame) of the depth pixels between ``Z_RANGE`` in height and ``MIN_RANGE``
     from the base. ``camera``: a :class:`vexm_bt.vision.geometry.CameraPose` in the base frame."""
     vs, us = np.mgrid[0:depth.shape[0]:stride, 0:depth.shape[1]:stride]
     d = depth[vs, us].astype(float)
-    ok = np.isfinite(d) & (d > max(depth_range[0], 1e-3)) & (d < depth_range[1])
+    ok = np.isfinite(d) & (d > 1e-3)
     pts = camera.back_project(us[ok].astype(float), vs[ok].astype(float), d[ok])
     keep = (pts[:, 2] >= Z_RANGE[0]) & (pts[:, 2] <= Z_RANGE[1]) & (np.hypot(pts[:, 0], pts[:, 1]) >= MIN_RANGE)
     return pts[keep, :2]
@@ -94,7 +94,7 @@ class MapField:
         self.shape = (int(size[1]), int(size[0]))  # rows (y), columns (x)
         occupied = np.zeros(self.shape, np.uint8)
         for r in rects:
-            cv2.fillPoly(occupied, [self._cells(np.array(r.corners()))], 1)
+            cv2.fillPoly(occupied, [self._cells(np.array(r.corners())).astype(np.int32)], 1)
         for x0, y0, x1, y1 in walls:
             a, b = self._cells(np.array([[x0, y0], [x1, y1]]))
             cv2.line(occupied, tuple(int(v) for v in a), tuple(int(v) for v in b), 1, 1)
@@ -102,11 +102,11 @@ class MapField:
         self.fields = tuple(np.exp(-self.distance ** 2 / (2 * s * s)).astype(np.float32) for s in SIGMA)
 
     def _cells(self, xy: np.ndarray) -> np.ndarray:
-        return np.round((xy - self.origin) / self.resolution).astype(np.int32)
+        return np.round((xy - self.origin) / self.resolution).astype(np.int64)
 
     def lookup(self, grid: np.ndarray, xy: np.ndarray, outside: float = 0.0) -> np.ndarray:
         """``grid`` (one of ``fields`` or ``distance``) at world points ``xy`` (..., 2); ``outside`` off the grid."""
-        c = np.round((xy - self.origin) / self.resolution).astype(np.int64)
+        c = self._cells(xy)
         ok = (c[..., 0] >= 0) & (c[..., 0] < self.shape[1]) & (c[..., 1] >= 0) & (c[..., 1] < self.shape[0])
         out = np.full(c.shape[:-1], outside, dtype=float)
         out[ok] = grid[c[..., 1][ok], c[..., 0][ok]]
@@ -182,7 +182,7 @@ def _coarse(field: MapField, points: np.ndarray, prior: Sequence[float]) -> list
     ox, oy = (a.ravel() for a in np.meshgrid(offsets, offsets, indexing="ij"))  # (m,) cell shifts
     out = []
     for yaw in prior[2] + np.arange(0.0, 2 * math.pi, dyaw):
-        cells = np.round((place(points, (prior[0], prior[1], yaw)) - field.origin) / field.resolution).astype(np.int64)
+        cells = field._cells(place(points, (prior[0], prior[1], yaw)))
         cx = np.clip(cells[None, :, 0] + ox[:, None], 0, cols - 1)
         cy = np.clip(cells[None, :, 1] + oy[:, None], 0, rows - 1)
         scores = flat[cy * cols + cx].sum(axis=1)
@@ -192,8 +192,8 @@ def _coarse(field: MapField, points: np.ndarray, prior: Sequence[float]) -> list
     return out
 
 
-def _refine(field: MapField, points: np.ndarray, pose: Sequence[float]) -> tuple[float, tuple[float, float, float]]:
-    """Hill-climb on the sharp field from ``pose`` by shrinking steps; (likelihood sum, pose)."""
+def _refine(field: MapField, points: np.ndarray, pose: Sequence[float]) -> tuple[float, float, float]:
+    """Hill-climb on the sharp field's likelihood sum from ``pose`` by shrinking steps."""
     grid = field.fields[1]
     x, y, yaw = pose
 
@@ -210,7 +210,7 @@ def _refine(field: MapField, points: np.ndarray, pose: Sequence[float]) -> tuple
                 s = score(cand)
                 if s > best + 1e-9:
                     best, (x, y, yaw), moved = s, cand, True
-    return best, (x, y, yaw)
+    return x, y, yaw
 
 
 def _within(pose: Sequence[float], prior: Sequence[float]) -> bool:
@@ -238,7 +238,7 @@ def relocalize(field: MapField, points: np.ndarray, odometry: Sequence[float], c
             seeds.append((x, y, yaw))
         if len(seeds) >= candidates:
             break
-    refined = [_refine(field, points, s)[1] for s in [odometry, *seeds]]
+    refined = [_refine(field, points, s) for s in [odometry, *seeds]]
     # a pose inside the furniture or a wall is no answer, however well the points lie (a view of one flat surface
     # all round put the base in a table)
     # nor one the refinement carried out of the window searched

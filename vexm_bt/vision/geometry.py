@@ -35,6 +35,13 @@ class CameraPose:
     forward: np.ndarray
     up: np.ndarray
 
+    @classmethod
+    def of(cls, intrinsics, placement) -> CameraPose:
+        """From a camera's :class:`~vexm_bt.drivers.base.Intrinsics` and its (eye, forward, up) in the base frame."""
+        eye, forward, up = placement
+        k = intrinsics
+        return cls(k.fx, k.fy, k.cx, k.cy, eye, forward, up)
+
     @property
     def right(self) -> np.ndarray:
         return np.cross(self.forward, self.up)

@@ -38,9 +38,7 @@ class LabelledView:
 def camera_pose_of(view):
     from vexm_bt.vision.geometry import CameraPose
 
-    k = view.camera.intrinsics
-    eye, fwd, up = view.camera_in_base()
-    return CameraPose(k.fx, k.fy, k.cx, k.cy, eye, fwd, up)
+    return CameraPose.of(view.camera.intrinsics, view.camera_in_base())
 
 
 def labelled_views(views, stream, progress: bool = False, total: int | None = None) -> Iterator[LabelledView]:

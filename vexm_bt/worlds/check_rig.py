@@ -305,6 +305,4 @@ class RobotCheckRig:
     def _view_points(self) -> np.ndarray:
         """The floor-plane points (base frame) of walls and furniture in a new frame."""
         frame = self.read_frame()
-        k = frame.intrinsics
-        eye, fwd, up = self.camera_in_base()
-        return depth_points(frame.depth, CameraPose(k.fx, k.fy, k.cx, k.cy, eye, fwd, up))
+        return depth_points(frame.depth, CameraPose.of(frame.intrinsics, self.camera_in_base()))

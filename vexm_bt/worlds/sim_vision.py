@@ -120,9 +120,7 @@ class VisionChecks:
         self.acting_on = tuple(acting_on)
 
     def _pose(self) -> CameraPose:
-        k = self.rig.intrinsics()
-        eye, fwd, up = self.rig.camera_in_base()
-        return CameraPose(k.fx, k.fy, k.cx, k.cy, eye, fwd, up)
+        return CameraPose.of(self.rig.intrinsics(), self.rig.camera_in_base())
 
     def _capture(self, frames: int) -> None:
         pose = self._pose()
