@@ -412,3 +412,57 @@ def test_setup_without_runtime_fails_early(session):
     check = Check("pre", StandaloneOwner("t"), 0, "pre", (lit("(closeto robot door)"),))
     with pytest.raises(RuntimeError, match="needs runtime"):
         check.setup()
+
+
+class LookingWorld(DoubleWorld):
+    """A world whose repair looks take device time (a robot's camera): ``look_about`` is a goal of three polls, then
+    its answer."""
+
+    perceives_all = False
+
+    def __init__(self, session):
+        super().__init__(session)
+        self.looks: list[DurableGoal] = []
+        self.asked_at_once = 0
+
+    def look_about(self, names, atoms):
+        goal = DurableGoal("look about", 3, lambda: None)
+        goal.result = ({Atom("closeto", ("robot", "toolbox")): 1.0}, [1.0] * len(atoms))
+        self.looks.append(goal)
+        return goal
+
+    def perceive_about(self, names):
+        self.asked_at_once += 1
+        return super().perceive_about(names)
+
+
+def test_a_repair_that_must_look_is_running_till_its_look_ends_then_writes_what_it_saw(session):
+    world = LookingWorld(session)
+    rt = runtime_for(session, world)
+    plan = open_toolbox_plan(session)
+    node = PlanNode(plan)
+    setup_tree(node, rt)
+    close = Atom("closeto", ("robot", "toolbox"))
+    rt.belief.discard(close)
+    repair = Replan("post open", node, len(plan.steps) - 1, (lit("(closeto robot toolbox)"),), None)
+    repair.setup(runtime=rt)
+    statuses = []
+    for _ in range(3):
+        repair.tick_once()
+        statuses.append(repair.status)
+    assert statuses == [Status.RUNNING, Status.RUNNING, Status.FAILURE]  # looking, looking, written and replanned
+    assert close in rt.belief and world.asked_at_once == 0  # what the look saw, not a second look at once
+    assert events(rt, "repair")[0]["ok"] is True
+
+
+def test_preempting_a_repair_while_it_looks_cancels_the_look(session):
+    world = LookingWorld(session)
+    rt = runtime_for(session, world)
+    node = PlanNode(open_toolbox_plan(session))
+    setup_tree(node, rt)
+    repair = Replan("post open", node, 0, (lit("(closeto robot toolbox)"),), None)
+    repair.setup(runtime=rt)
+    repair.tick_once()
+    assert repair.status is Status.RUNNING
+    repair.stop(Status.INVALID)
+    assert world.looks[0].cancel_calls == 1 and not events(rt, "repair")

@@ -225,20 +225,40 @@ class Replan(RuntimeBehaviour):
     def __init__(self, name: str, owner: PlanNode, index: int, literals: tuple[Literal, ...], target: str | None):
         super().__init__(name)
         self.owner, self.index, self.literals, self.target = owner, index, literals, target
+        self._look: GoalHandle | None = None
+
+    def _spent(self) -> bool:
+        # two bounds: repairs in a row, and repairs of one step in all (a repair whose first step succeeds
+        # resets the first; the second ends a loop of "recovery succeeds, the same step fails again")
+        rt, owner = self.runtime, self.owner
+        return owner.repairs >= rt.budgets.retries or owner.step_repairs.get(owner.step_name(self.index), 0) >= rt.budgets.retries
+
+    def _names(self) -> list[str]:
+        names = {a for lit in self.literals for a in lit.atom.args}
+        if self.target:
+            names.add(self.target)
+        return sorted(names)
+
+    def initialise(self) -> None:
+        # a world whose looks take device time (a robot's camera and head) looks in a goal: RUNNING till it ends
+        self._look = None if self._spent() else self.runtime.world.look_about(self._names(), [lit.atom for lit in self.literals])
 
     def update(self) -> Status:
         rt, owner = self.runtime, self.owner
+        look = self._look
+        if look is not None and look.poll() is GoalStatus.RUNNING:
+            self.feedback_message = f"looking: {look.name}"
+            return Status.RUNNING
         step = owner.step_name(self.index)
-        # two bounds: repairs in a row, and repairs of one step in all (a repair whose first step succeeds
-        # resets the first; the second ends a loop of "recovery succeeds, the same step fails again")
-        if owner.repairs >= rt.budgets.retries or owner.step_repairs.get(step, 0) >= rt.budgets.retries:
+        if self._spent():
             again = owner.repairs < rt.budgets.retries
             self.feedback_message = (f"retry budget of {rt.budgets.retries} spent" +
                                      (f" on {step} (it failed again after each repair)" if again else ""))
             rt.log.event("repair", plan=owner.plan_id, step=step, ok=False, reason=self.feedback_message)
             return Status.FAILURE
         owner.step_repairs[step] = owner.step_repairs.get(step, 0) + 1
-        changed = self._write_perception()
+        self._look = None
+        changed = self._write_perception(look)
         try:
             owner.request_replan(reason=f"{self.phase_word()} of {step} failed")
         except PlanningError as exc:
@@ -253,16 +273,26 @@ class Replan(RuntimeBehaviour):
     def phase_word(self) -> str:
         return self.name.split(" ")[0]
 
-    def _write_perception(self) -> list[str]:
-        """Replace what the belief says about the seen objects by what was seen."""
+    def terminate(self, new_status: Status) -> None:
+        if new_status is Status.INVALID and self._look is not None and not self._look.status.done:
+            self._look.cancel()
+        if new_status is Status.INVALID:
+            self._look = None
+
+    def _write_perception(self, look: GoalHandle | None = None) -> list[str]:
+        """Replace what the belief says about the seen objects by what was seen (by ``look``, where it looked)."""
         rt = self.runtime
-        names = {a for lit in self.literals for a in lit.atom.args}
-        if self.target:
-            names.add(self.target)
-        seen = dict(rt.world.perceive_about(sorted(names)))
-        seen.update(rt.perceived.pop(self.target, {}) if self.target else {})
+        names = set(self._names())
         atoms = [lit.atom for lit in self.literals]
-        seen.update(zip(atoms, rt.world.sense(atoms)))
+        if look is not None and look.status is GoalStatus.SUCCEEDED:
+            perceived, values = look.result
+        elif look is not None and getattr(look, "error", None) is not None:
+            raise look.error  # what asking at once would have raised (a camera gone quiet)
+        else:
+            perceived, values = rt.world.perceive_about(sorted(names)), rt.world.sense(atoms)
+        seen = dict(perceived)
+        seen.update(rt.perceived.pop(self.target, {}) if self.target else {})
+        seen.update(zip(atoms, values))
         sensed = rt.session.language.is_sensed
         before = set(rt.belief)
         left_out = 0.0 if rt.world.perceives_all else None  # see World.perceives_all

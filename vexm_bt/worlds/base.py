@@ -57,6 +57,11 @@ class World(abc.ABC):
         """Every sensed atom the robot can see about these objects (used by repair)."""
         return {}
 
+    def look_about(self, names: Sequence[str], atoms: Sequence[Atom]) -> GoalHandle | None:
+        """What a repair must do to see: a goal whose ``result`` is (``perceive_about(names)``, ``sense(atoms)``),
+        RUNNING while it looks, for a world whose looks take device time; None (the default): the repair asks at once."""
+        return None
+
     vision = None  # the vision checks (vexm_bt/worlds/sim_vision.py) of a world whose checks look, else None
 
     def record_to(self, folder) -> None:

@@ -11,7 +11,8 @@ and the base.
 A vision check turns the head, reads frames and may sweep the head to find the base on the map: seconds on
 a robot. It runs as a goal (:meth:`RobotWorld.look`, a :class:`~vexm_bt.drivers.goals.WorkerGoal`: a thread
 of its own), so the tree ticks on meanwhile (the live view, a lost device, Ctrl-C) and a check preempted
-stops its head where it is; so does each look of the search. One use of the vision checks at a time.
+stops its head where it is; so does each look of the search and of a repair (:meth:`RobotWorld.look_about`).
+One use of the vision checks at a time.
 
 Where the backend injects faults and tells of them (``fault_feed``, :mod:`vexm_bt.robot.faults`),
 each action ends once its faults are in, and they are drained as the sim world's are; with oracle
@@ -204,6 +205,12 @@ class RobotWorld(World):
             with self._busy:
                 return self.vision.perceive_about(names)
         return self._perceive_about(names)
+
+    def look_about(self, names: Sequence[str], atoms: Sequence[Atom]) -> GoalHandle | None:
+        if self.vision is None:
+            return None  # the truth's message is at hand
+        return self._worker("look about " + ", ".join(names),
+                            lambda: (self._perceive_about(names), self._sense(atoms, None)))
 
     def _perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
         if self.vision is not None:
