@@ -312,6 +312,41 @@ def test_search_folds_an_arm_held_out_before_it_looks():
         truth.set(["(found robot cup)"])
     assert s.status is GoalStatus.SUCCEEDED
 
+def test_an_item_not_seen_where_the_base_stands_is_looked_for_on_the_maps_surfaces_nearest_first():
+    """The hammer is on the shelf, not on the table the task's problem put it on: after the sweep at the table the
+    scan tours the map's surfaces (chair, toolbox, shelf) and finds it there."""
+    world, truth = make(pose=TABLE_STANCE, atoms=[])
+    s = world.search("hammer", 30)
+    actions = []
+    for _ in range(5000):
+        x, y, _ = world.robot.pose()
+        at_shelf = math.dist((x, y), (1.85, 1.3)) < 0.15
+        truth.set(["(found robot hammer)", "(on hammer shelf)"] if at_shelf else [])
+        status = s.poll()
+        if not actions or actions[-1] != s.last_action:
+            actions.append(s.last_action)
+        if status.done:
+            break
+    assert s.status is GoalStatus.SUCCEEDED, s.reason
+    assert [a for a in actions if a.startswith("visit")] == ["visit chair", "visit toolbox", "visit shelf"]
+    assert "turn-left" not in actions  # the tour took the place of the turn
+    assert s.steps == 13  # ten views of the sweep, then one per place
+    assert s.perceived[Atom("on", ("hammer", "shelf"))] == 1.0
+
+
+def test_the_search_for_the_person_turns_and_tours_nothing():
+    world, truth = make(pose=TABLE_STANCE, atoms=[])
+    s = world.search("person", 30)
+    actions = set()
+    for _ in range(400):
+        truth.set([])
+        s.poll()
+        actions.add(s.last_action)
+        if s.steps > 11:
+            break
+    assert "turn-left" in actions and not any(a.startswith("visit") for a in actions if a)
+
+
 def test_initial_state_is_static_facts_and_perception():
     world, _ = make(atoms=["(closeto robot door)", "(on cup table)"])
     init = world.initial_atoms()

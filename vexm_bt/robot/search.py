@@ -7,13 +7,17 @@ from here). Each search step is one egocentric move (the head through :data:`SWE
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
-from vexm_bt.drivers.goals import GoalHandle, GoalStatus
+import numpy as np
+
+from vexm_bt.drivers.goals import GoalHandle, GoalStatus, PhasedGoal
 from vexm_bt.records import SearchHandle
-from vexm_bt.robot.motion import DriveGoal, move_head
+from vexm_bt.robot.body import NEUTRAL_TILT
+from vexm_bt.robot.motion import DriveGoal, move_head, point_head
 from vexm_bt.robot.plane import wrap
 
 _D = math.radians
@@ -30,6 +34,33 @@ SWEEP: tuple[tuple[str, float, float], ...] = (
 )
 TURN = _D(120)
 TURN_TILT = _D(-25)
+
+
+VISITED_NEAR = 0.6  # m: a landmark whose stance the base is this near has been swept already
+
+
+@dataclasses.dataclass(frozen=True)
+class Visit:
+    """A place the robot's scan goes to once the sweep where it stands is done: a landmark's stance, and the points
+    to look at there (the middle of each surface things rest on, of a container's inside)."""
+
+    name: str
+    stance: tuple[float, float, float]
+    points: tuple[tuple[float, float, float], ...]
+
+
+def places_to_visit(lab_map, at: Sequence[float]) -> list[Visit]:
+    """The map's landmarks that something may lie on or in, nearest stance first, but the one the base stands at."""
+    out = []
+    for name, mark in lab_map.landmarks.items():
+        if name == "floor" or mark.approach is None:
+            continue
+        points = [(r.centre[0], r.centre[1], r.z) for r in mark.supports]
+        if mark.inner is not None:
+            points.append((mark.inner.centre[0], mark.inner.centre[1], mark.inner.z0))
+        if points and math.dist(mark.approach[:2], at[:2]) > VISITED_NEAR:
+            out.append(Visit(name, tuple(mark.approach), tuple(points)))
+    return sorted(out, key=lambda v: math.dist(v.stance[:2], at[:2]))
 
 
 def scan_script():
@@ -67,14 +98,24 @@ class FreshView(GoalHandle):
 
 class RobotScan(SearchHandle):
     """The scan through the drivers; ``sight(target)`` is one look: a goal whose ``result`` is (p(target in view),
-    what is perceived about it where it is seen), taken after the last move."""
+    what is perceived about it where it is seen), taken after the last move.
+
+    Where ``visits`` are given (an item's search: :func:`places_to_visit`), the turn that ends the first sweep
+    becomes a tour: the base drives to each place in turn and the head looks at each of its surfaces, one step
+    each; then the script goes on where the tour ended. An item is not always where the task's problem put it,
+    and from a few metres it is too small to recognise (a hammer on the shelf was not found in 30 steps of
+    sweeps and turns from the table)."""
 
     policy = "scan"
 
     def __init__(self, robot, target: str, budget: int,
-                 sight: Callable[[str], GoalHandle]):
+                 sight: Callable[[str], GoalHandle], visits: Sequence[Visit] = ()):
         super().__init__(target, budget)
         self.robot, self.sight = robot, sight
+        self.visits = list(visits)
+        self._looks: list[tuple[float, float, float]] = []  # the surfaces left to look at where the tour is
+        self._visiting = False  # the move in flight is a drive of the tour
+        self._touring = False  # the tour has begun and places are left
         self.script = scan_script()
         # the arm held out (after a grasp, a lift or a hand-over) hides the floor in front of the base, where a
         # slipped or dropped item lies: fold it first (a later plan lowers a stowed arm again at no cost)
@@ -84,9 +125,22 @@ class RobotScan(SearchHandle):
         self.looking = True
 
     def _move(self) -> GoalHandle:
-        action, pan, tilt = next(self.script)
-        self.last_action = action
         r = self.robot
+        self._visiting = False
+        if self._looks:  # the next surface of the place the tour is at
+            self.last_action = "look-at"
+            return point_head(r.dev.head, r.pose(), np.array(self._looks.pop(0)))
+        if not self._touring:
+            action, pan, tilt = next(self.script)
+            self._touring = action == "turn-left" and bool(self.visits)  # the first sweep is done: the tour instead
+        if self._touring:
+            visit = self.visits.pop(0)
+            self._touring = bool(self.visits)  # after the last place the script goes on (a sweep where it ended)
+            first, *self._looks = visit.points
+            self.last_action, self._visiting = f"visit {visit.name}", True
+            return PhasedGoal(self.last_action, [r.head_to(0.0, NEUTRAL_TILT), r.drive(lambda: visit.stance, f"drive to {visit.name}"),
+                                                 r.look_at(lambda: np.array(first))])
+        self.last_action = action
         if action == "turn-left":
             _, _, yaw = r.pose()
             # the head comes round first, then the base turns (one goal per device at a time)
@@ -107,9 +161,9 @@ class RobotScan(SearchHandle):
         status = self.current.poll()
         if status is GoalStatus.RUNNING:
             return
-        if not self.looking and status is not GoalStatus.SUCCEEDED:
+        if not self.looking and status is not GoalStatus.SUCCEEDED and not self._visiting:
             self.fail(f"search step {self.last_action}: {self.current.reason}")
-            return
+            return  # (a drive of the tour that failed looks from where it stopped)
         if self.looking:
             error = getattr(self.current, "error", None)
             if error is not None:

@@ -34,7 +34,7 @@ from vexm_bt.records import FaultRecord, SearchHandle
 from vexm_bt.robot.faults import FaultFeed, Settled
 from vexm_bt.robot.poses import Perception, Poses, TruthPerception
 from vexm_bt.robot.rig import RobotRig
-from vexm_bt.robot.search import FreshView, RobotScan
+from vexm_bt.robot.search import FreshView, RobotScan, places_to_visit
 from vexm_bt.robot.skills import Robot, start_skill
 from vexm_bt.worlds.base import World
 
@@ -135,7 +135,10 @@ class RobotWorld(World):
         return super().drain_faults()
 
     def search(self, target: str, budget: int) -> SearchHandle:
-        return RobotScan(self.robot, target, budget, self._sight)
+        # an item may lie anywhere: the scan tours the map's surfaces; the person and the landmarks it only turns for
+        item = target not in self.rig.map.landmarks and target not in ("person", "hand")
+        visits = places_to_visit(self.rig.map, self.robot.pose()) if item else ()
+        return RobotScan(self.robot, target, budget, self._sight, visits)
 
     def _sight(self, target: str) -> GoalHandle:
         """One look of the search: a goal whose ``result`` is (p(target in view), what is perceived about it where
