@@ -334,6 +334,18 @@ def test_an_item_not_seen_where_the_base_stands_is_looked_for_on_the_maps_surfac
     assert s.perceived[Atom("on", ("hammer", "shelf"))] == 1.0
 
 
+def test_the_tour_leaves_out_where_the_base_stands_and_stances_it_cannot_stand_at():
+    from vexm_bt.robot.search import places_to_visit
+
+    lab_map = load_map(MAP)
+    assert [v.name for v in places_to_visit(lab_map, TABLE_STANCE)] == ["chair", "toolbox", "shelf"]  # not the table
+    refuse_chair = lambda x, y, yaw: (x, y) != lab_map.landmarks["chair"].approach[:2]  # noqa: E731
+    assert [v.name for v in places_to_visit(lab_map, TABLE_STANCE, refuse_chair)] == ["toolbox", "shelf"]
+    shelf = places_to_visit(lab_map, TABLE_STANCE)[-1]
+    assert shelf.points == ((2.54, 1.3, 0.465), (2.54, 1.3, 0.865))  # both of its surfaces
+    assert places_to_visit(lab_map, TABLE_STANCE)[1].points == ((-2.2, 0.9, 0.02),)  # the toolbox's inside
+
+
 def test_the_search_for_the_person_turns_and_tours_nothing():
     world, truth = make(pose=TABLE_STANCE, atoms=[])
     s = world.search("person", 30)

@@ -49,11 +49,14 @@ class Visit:
     points: tuple[tuple[float, float, float], ...]
 
 
-def places_to_visit(lab_map, at: Sequence[float]) -> list[Visit]:
-    """The map's landmarks that something may lie on or in, nearest stance first, but the one the base stands at."""
+def places_to_visit(lab_map, at: Sequence[float], can_stand: Callable[[float, float, float], bool] = lambda x, y, yaw: True
+                    ) -> list[Visit]:
+    """The map's landmarks that something may lie on or in, nearest stance first, but the one the base stands at and
+    those whose stance ``can_stand`` refuses (a chair's stance beside the table: the base turning there hits the table,
+    and the P3-DX's wheels stall)."""
     out = []
     for name, mark in lab_map.landmarks.items():
-        if name == "floor" or mark.approach is None:
+        if name == "floor" or mark.approach is None or not can_stand(*mark.approach):
             continue
         points = [(r.centre[0], r.centre[1], r.z) for r in mark.supports]
         if mark.inner is not None:

@@ -137,7 +137,7 @@ class RobotWorld(World):
     def search(self, target: str, budget: int) -> SearchHandle:
         # an item may lie anywhere: the scan tours the map's surfaces; the person and the landmarks it only turns for
         item = target not in self.rig.map.landmarks and target not in ("person", "hand")
-        visits = places_to_visit(self.rig.map, self.robot.pose()) if item else ()
+        visits = places_to_visit(self.rig.map, self.robot.pose(), self.robot.free_pose) if item else ()
         return RobotScan(self.robot, target, budget, self._sight, visits)
 
     def _sight(self, target: str) -> GoalHandle:
