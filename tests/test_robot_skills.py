@@ -168,6 +168,53 @@ def test_cancel_stops_the_base():
 # ---------------------------------------------------------------- supply skills
 
 
+class StallingBase(FakeBase):
+    """Its wheels stall on any turn while the base is within 0.1 m of where it began (a table's corner at its side)."""
+
+    def move_relative(self, forward, rotate):
+        from vexm_bt.drivers.goals import DoneGoal
+
+        if rotate and math.dist((self.pose.x, self.pose.y), self.start) < 0.1:
+            self.moves.append((forward, rotate))
+            return DoneGoal("move_relative", "Pioneer left and right wheel stalled")
+        return super().move_relative(forward, rotate)
+
+
+def test_a_drive_whose_wheels_stall_backs_out_and_tries_again():
+    from vexm_bt.robot.motion import BACK_OUT, DriveGoal, Localizer
+
+    base = StallingBase(0.0, 0.0, 0.0)
+    base.connect()
+    base.start = (0.0, 0.0)
+    goal = DriveGoal(base, Localizer(base), [], math.pi / 2, "turn", free=lambda x, y, yaw: x < 0)  # clear behind only
+    assert run(goal) is GoalStatus.SUCCEEDED
+    assert base.moves[:2] == [(0.0, math.pi / 2), (-BACK_OUT, 0.0)]  # stalled, backed out, turned
+    assert base.pose.theta == pytest.approx(math.pi / 2)
+    base = StallingBase(0.0, 0.0, 0.0)
+    base.connect()
+    base.start = (0.3, 0.0)
+    base.pose = base.pose.__class__(0.3, 0.0, 0.0)
+    goal = DriveGoal(base, Localizer(base), [], math.pi / 2, "turn", free=lambda x, y, yaw: x > 0.4)  # clear ahead only
+    assert run(goal) is GoalStatus.SUCCEEDED and base.moves[1] == (BACK_OUT, 0.0)
+
+
+def test_a_drive_stalled_everywhere_fails_with_the_stall():
+    from vexm_bt.robot.motion import BACK_OUTS, DriveGoal, Localizer
+
+    class Stuck(FakeBase):
+        def move_relative(self, forward, rotate):
+            from vexm_bt.drivers.goals import DoneGoal
+
+            self.moves.append((forward, rotate))
+            return DoneGoal("move_relative", "Pioneer left wheel stalled")
+
+    base = Stuck(0.0, 0.0, 0.0)
+    base.connect()
+    goal = DriveGoal(base, Localizer(base), [(1.0, 0.0)], None, "drive")
+    assert run(goal) is GoalStatus.FAILED and "stalled" in goal.reason
+    assert len(base.moves) == 2 and BACK_OUTS >= 1  # the move, one way out that stalled too, then it gives up
+
+
 def test_grasp_from_the_table_then_place_it_back():
     atoms = ["(on cup table)", "(found robot cup)", "(free robot robothand)"]
     world, truth = make(pose=TABLE_STANCE, atoms=atoms, poses={"cup": CUP})

@@ -24,6 +24,8 @@ ANGLE_TOLERANCE = 0.03  # rad: a heading is reached
 REVERSE_WITHIN = 0.4  # m: a short move to a point behind backs off instead of turning round
 CORRECTIONS = 3  # extra moves a leg may take to make up for what odometry says was missed
 TIMEOUT_RETRIES = 4  # moves of one drive that may run out of time and be taken up again (a backend behind real time)
+BACK_OUT = 0.15  # m a drive whose wheels stalled moves straight out of the tight spot before it tries again
+BACK_OUTS = 2  # times one drive may do so
 
 
 @dataclasses.dataclass
@@ -78,12 +80,18 @@ class DriveGoal(GoalHandle):
 
     Each leg's move is computed from the pose when it starts (closed loop on odometry); legs
     longer than the base's ``max_distance`` are split; a short leg to a point behind backs off.
+    Where the wheels stall (the base pushed against something: a turn in place beside a table's corner),
+    it moves BACK_OUT straight back, or ahead where ``free(x, y, yaw)`` says only that is clear, and tries
+    again from there (BACK_OUTS times): the same move from the same spot stalls again.
     """
 
     def __init__(self, base: Base, where: Localizer, waypoints: Sequence[tuple[float, float]], final_yaw: float | None,
-                 name: str = "drive", reverse_ok: bool = True):
+                 name: str = "drive", reverse_ok: bool = True, free=None):
         super().__init__(name)
-        self.base, self.where = base, where
+        self.base, self.where, self.free = base, where, free
+        self.backing_out = False
+        self.back_outs = 0
+        self.stall_reason = ""
         self.legs = [tuple(map(float, w)) for w in waypoints]
         self.final_yaw = final_yaw
         self.reverse_ok = reverse_ok
@@ -134,15 +142,35 @@ class DriveGoal(GoalHandle):
         status = self.current.poll()
         if status is GoalStatus.RUNNING:
             return
+        if self.backing_out:
+            self.backing_out = False
+            if status is not GoalStatus.SUCCEEDED:  # no way out either: the stall it backed out of is the reason
+                self.fail(self.stall_reason)
+                return
+            self.current, self.tries = None, 0
+            return
         if status is not GoalStatus.SUCCEEDED:
             # a move that ran out of time (a slow base, a long way) is taken up again from where odometry says it is
             if "did not finish" in self.current.reason and self.timeouts < TIMEOUT_RETRIES:
                 self.timeouts += 1
                 self.current = None
                 return
+            if "stall" in self.current.reason and self.back_outs < BACK_OUTS:
+                self.back_outs += 1
+                self.stall_reason = f"{self.current.name}: {self.current.reason}"
+                self.current, self.backing_out = self.base.move_relative(self._way_out(), 0.0), True
+                return
             self.fail(f"{self.current.name}: {self.current.reason}")
             return
         self.current = None
+
+    def _way_out(self) -> float:
+        """Straight back, unless only ahead is clear."""
+        x, y, yaw = self.where.pose()
+        if self.free is None:
+            return -BACK_OUT
+        clear = [d for d in (-BACK_OUT, BACK_OUT) if self.free(x + d * math.cos(yaw), y + d * math.sin(yaw), yaw)]
+        return clear[0] if clear else -BACK_OUT
 
     def _cancel(self) -> None:
         if self.current is not None:

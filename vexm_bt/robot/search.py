@@ -148,7 +148,7 @@ class RobotScan(SearchHandle):
             _, _, yaw = r.pose()
             # the head comes round first, then the base turns (one goal per device at a time)
             self._after_turn = move_head(r.dev.head, 0.0, TURN_TILT)
-            return DriveGoal(r.dev.base, r.where, [], wrap(yaw + TURN), "search turn")
+            return DriveGoal(r.dev.base, r.where, [], wrap(yaw + TURN), "search turn", free=r.free_pose)
         return move_head(r.dev.head, pan, tilt)
 
     def _poll(self) -> None:

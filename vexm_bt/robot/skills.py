@@ -139,7 +139,7 @@ class Robot:
         return phase
 
     def go_to(self, pose: Sequence[float], name: str = "drive") -> GoalHandle:
-        return DriveGoal(self.dev.base, self.where, self.path_to(pose[:2]), pose[2], name)
+        return DriveGoal(self.dev.base, self.where, self.path_to(pose[:2]), pose[2], name, free=self.free_pose)
 
     def face(self, point_fn: Callable[[], np.ndarray | None], name: str) -> Phase:
         """Turn the base in place towards a point."""
@@ -148,7 +148,7 @@ class Robot:
             if point is None:
                 return None
             x, y, _ = self.pose()
-            return DriveGoal(self.dev.base, self.where, [], math.atan2(point[1] - y, point[0] - x), name)
+            return DriveGoal(self.dev.base, self.where, [], math.atan2(point[1] - y, point[0] - x), name, free=self.free_pose)
         return phase
 
     # -------------------------------------------------------------- places
@@ -428,7 +428,7 @@ def _pick(r: Robot, item: str, where: str) -> list[Phase]:
         turn = abs(math.atan2(math.sin(yaw - r.pose()[2]), math.cos(yaw - r.pose()[2])))
         if turn < 0.05 or not r.free_pose(x, y, yaw) or not r.reachable(grip, pitches, (x, y, yaw)):
             return None
-        return DriveGoal(r.dev.base, r.where, [], yaw, "square up")
+        return DriveGoal(r.dev.base, r.where, [], yaw, "square up", free=r.free_pose)
 
     def pre():
         grip = state["grip"]
