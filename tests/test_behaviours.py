@@ -466,3 +466,29 @@ def test_preempting_a_repair_while_it_looks_cancels_the_look(session):
     assert repair.status is Status.RUNNING
     repair.stop(Status.INVALID)
     assert world.looks[0].cancel_calls == 1 and not events(rt, "repair")
+
+
+def test_a_repair_looks_at_what_the_belief_puts_on_the_objects_involved(session):
+    """An approach to the floor went for the spray bottle believed lying there; seen on the shelf instead, the
+    repair must say so (it looked only at the robot and the floor, kept the bottle on the floor, and planned the
+    same approach again until the retries ran out)."""
+    on_floor, on_shelf = Atom("on", ("spraybottle", "floor")), Atom("on", ("spraybottle", "shelf"))
+    world = DoubleWorld(session)
+    world.perceives_all = False  # a camera: what it leaves out is unknown
+    asked = []
+
+    def perceive_about(names):
+        asked.append(set(names))
+        return {on_floor: 0.0, on_shelf: 1.0} if "spraybottle" in names else {}
+
+    world.perceive_about = perceive_about
+    rt = runtime_for(session, world)
+    node = PlanNode(open_toolbox_plan(session))
+    setup_tree(node, rt)
+    rt.belief.discard(Atom("on", ("spraybottle", "table")))
+    rt.belief.add(on_floor)
+    repair = Replan("post approach", node, 0, (lit("(closeto robot floor)"),), "floor")
+    repair.setup(runtime=rt)
+    repair.tick_once()
+    assert "spraybottle" in asked[0]
+    assert on_shelf in rt.belief and on_floor not in rt.belief

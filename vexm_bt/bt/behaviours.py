@@ -234,9 +234,15 @@ class Replan(RuntimeBehaviour):
         return owner.repairs >= rt.budgets.retries or owner.step_repairs.get(owner.step_name(self.index), 0) >= rt.budgets.retries
 
     def _names(self) -> list[str]:
+        """The objects the repair looks at: the failed literals' and the target, and what the belief relates to them
+        (the first of a sensed pair whose second is one: a hammer believed on the floor is what an approach to the
+        floor went for; where the robot then saw it on the shelf, not the floor, the repair must say so, or the same
+        approach is planned again until the retries run out)."""
         names = {a for lit in self.literals for a in lit.atom.args}
         if self.target:
             names.add(self.target)
+        sensed = self.runtime.session.language.is_sensed
+        names |= {a.args[0] for a in self.runtime.belief if len(a.args) == 2 and a.args[1] in names and sensed(a.predicate)}
         return sorted(names)
 
     def initialise(self) -> None:
