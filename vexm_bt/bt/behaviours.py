@@ -60,7 +60,6 @@ class Check(RuntimeBehaviour):
         self._monitor_phase = "post" if phase == "goal" else phase
 
     _look: GoalHandle | None = None
-    _looked_s = 0.0  # how long the look ran where it answered the check itself (a robot's vision check in its thread)
 
     def initialise(self) -> None:
         # a world that must look first (turn the head, wait for a fresh view) returns a goal: RUNNING till it ends
@@ -69,17 +68,17 @@ class Check(RuntimeBehaviour):
     def update(self) -> Status:
         rt = self.runtime
         look = self._look
+        looked_s = 0.0  # how long the look ran where it answered the check itself (a robot's vision check in its thread)
         if look is not None:
             if look.poll() is GoalStatus.RUNNING:
                 self.feedback_message = f"looking: {look.name}"
                 return Status.RUNNING
-            self._looked_s = getattr(look, "elapsed_s", 0.0)
+            looked_s = getattr(look, "elapsed_s", 0.0)
             self._look = None  # done (or it could not look: the answer is what is seen as it is)
         rt.stats["checks"] += 1
         started = time.perf_counter()
         probabilities = rt.world.check(self._atoms, self._expected) if self._atoms else []
-        sense_s = time.perf_counter() - started + self._looked_s
-        self._looked_s = 0.0
+        sense_s = time.perf_counter() - started + looked_s
         loss = condition_loss(probabilities, self._negated)
         row = self.monitor.update(self.index, self._monitor_phase, loss)
         search = self.monitor.search_needed(self.index, self._monitor_phase)
@@ -226,6 +225,7 @@ class Replan(RuntimeBehaviour):
         super().__init__(name)
         self.owner, self.index, self.literals, self.target = owner, index, literals, target
         self._look: GoalHandle | None = None
+        self._about: list[str] = []  # the objects this repair looks at (_names), fixed when it starts
 
     def _spent(self) -> bool:
         # two bounds: repairs in a row, and repairs of one step in all (a repair whose first step succeeds
@@ -247,7 +247,8 @@ class Replan(RuntimeBehaviour):
 
     def initialise(self) -> None:
         # a world whose looks take device time (a robot's camera and head) looks in a goal: RUNNING till it ends
-        self._look = None if self._spent() else self.runtime.world.look_about(self._names(), [lit.atom for lit in self.literals])
+        self._about = self._names()
+        self._look = None if self._spent() else self.runtime.world.look_about(self._about, [lit.atom for lit in self.literals])
 
     def update(self) -> Status:
         rt, owner = self.runtime, self.owner
@@ -288,14 +289,14 @@ class Replan(RuntimeBehaviour):
     def _write_perception(self, look: GoalHandle | None = None) -> list[str]:
         """Replace what the belief says about the seen objects by what was seen (by ``look``, where it looked)."""
         rt = self.runtime
-        names = set(self._names())
+        names = set(self._about)
         atoms = [lit.atom for lit in self.literals]
         if look is not None and look.status is GoalStatus.SUCCEEDED:
             perceived, values = look.result
         elif look is not None and getattr(look, "error", None) is not None:
             raise look.error  # what asking at once would have raised (a camera gone quiet)
         else:
-            perceived, values = rt.world.perceive_about(sorted(names)), rt.world.sense(atoms)
+            perceived, values = rt.world.perceive_about(self._about), rt.world.sense(atoms)
         seen = dict(perceived)
         seen.update(rt.perceived.pop(self.target, {}) if self.target else {})
         seen.update(zip(atoms, values))

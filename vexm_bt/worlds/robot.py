@@ -206,7 +206,7 @@ class RobotWorld(World):
     def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
         if self.vision is not None:
             with self._busy:
-                return self.vision.perceive_about(names)
+                return self._perceive_about(names)
         return self._perceive_about(names)
 
     def look_about(self, names: Sequence[str], atoms: Sequence[Atom]) -> GoalHandle | None:
