@@ -154,3 +154,34 @@ def test_an_items_middle_lies_behind_the_surface_the_camera_sees():
     hammer = np.vstack([head, handle])
     assert float(np.median(hammer[:, 1])) > 0.09  # the median lies at the head
     assert _centre_behind(hammer, (0.0, 0.0, 1.2))[:2] == pytest.approx((1.0, 0.0), abs=0.02)  # the middle of its length
+
+
+def _checks_over_a_table():
+    from vexm_bt.robot.plane import Rect
+    from vexm_bt.worlds.sim_vision import VisionChecks
+
+    checks = object.__new__(VisionChecks)  # only the map and the base-to-world transform are read
+    checks.rig = types.SimpleNamespace(to_world=lambda p: np.asarray(p, dtype=float))
+    table = types.SimpleNamespace(rect=Rect(1.0, 0.0, 0.3, 0.5), z=0.75)
+    checks.map = CheckMap({"table": table.rect}, {"table": ([table], None)}, {})
+    return checks
+
+
+def test_an_items_middle_is_as_high_as_its_box_shows_it_above_the_support():
+    from vexm_bt.vision.geometry import CameraPose
+
+    checks = _checks_over_a_table()
+    down = np.array([math.cos(0.5), 0.0, -math.sin(0.5)])
+    up = np.cross(np.cross(down, np.array([0.0, 0.0, 1.0])), down)
+    camera = CameraPose(280.0, 280.0, 160.0, 120.0, np.array([0.2, 0.0, 1.25]), down, up / np.linalg.norm(up))
+    # a cup 10 cm tall, 8 cm across, on the table 1 m ahead: its box from its far top rim to its near bottom rim
+    top_v = camera.project((1.04, 0.0, 0.85))[1]
+    bottom_v = camera.project((0.96, 0.0, 0.75))[1]
+    box = (150.0, top_v, 170.0, bottom_v)
+    # its points read as the table top just behind it: 2 mm above the table
+    middle = checks._middle_height(box, camera, np.array([1.0, 0.0, 0.752]))
+    assert middle[:2] == pytest.approx((1.0, 0.0)) and 0.79 <= middle[2] <= 0.82  # the cup's middle is at 0.80
+    # points that reach higher than the box shows (the box is short of the item): they are kept
+    assert checks._middle_height(box, camera, np.array([1.0, 0.0, 0.95]))[2] == pytest.approx(0.95)
+    # nothing mapped under it (the floor is not in this map): the points' height
+    assert checks._middle_height(box, camera, np.array([2.0, 1.0, 0.752]))[2] == pytest.approx(0.752)

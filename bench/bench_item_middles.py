@@ -1,0 +1,117 @@
+"""Where the vision checks put an item's middle, against the simulator's truth: the height a grasp aims at.
+
+    python bench/bench_item_middles.py [--seeds 40:56] [--json]
+
+For each lab seed (``SimWorld`` with vision checks) and each item resting on the table or the shelf,
+the base stands at that landmark's approach stance, the head looks at the landmark, then at where
+the stream saw the item (as a grasp's post-check re-aims), and the stream reads the view. The item's
+middle is taken two ways from the same reading: as before ``_middle_height`` (from its segmented
+points, ``_centre_behind``, or from its box alone where the points are what lies behind it: the
+baseline) and as the checks now keep it (``VisionChecks.centres``: the points' place at the
+height the box shows above the mapped support, ``_middle_height``). Reported: items, the mean
+horizontal error of the middle, and the error of a grasp from above (the skills' ``grasp_point``:
+near the item's top, from the support's height and twice the middle's height above it): mean, and
+how many are off by more than 3 and 5 cm, with the ratio new / baseline.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+SURFACES = ("table", "shelf")
+
+
+def top_grasp_z(bottom: float, middle_z: float) -> float:
+    """The skills' grasp height from above (vexm_bt/robot/skills.py, Robot.grasp_point)."""
+    h = min(max(2 * (middle_z - bottom), 0.01), 0.4)
+    return bottom + h - min(0.04, h / 2)
+
+
+def support_below(checks, point) -> float:
+    zs = [sup.z for sups, _ in checks.map.landmarks.values() for sup in sups
+          if sup.rect.contains(float(point[0]), float(point[1]), 0.02) and sup.z <= point[2] + 0.01]
+    return max(zs) if zs else 0.0
+
+
+def run(seeds: range) -> dict:
+    import numpy as np
+
+    from vexm_bt.planning.vocabulary import lab as vocabulary
+    from vexm_bt.worlds.sim import SimConfig, SimWorld
+    from vexm_bt.worlds.sim_vision import _centre_behind
+
+    items = set(vocabulary().items)
+    rows = {"points": [], "checks": []}
+    unseen = 0
+    for seed in seeds:
+        world = SimWorld(SimConfig(seed=seed, checks="vision"))
+        lab, checks = world.lab, world.vision
+        scene, body = lab.scene, lab.scene.robot
+        for where in SURFACES:
+            on = sorted(a.args[0] for a in lab.truth.state() if a.predicate == "on" and a.args[1] == where and a.args[0] in items)
+            for item in on:
+                body.set_pose(*scene.layout.props[where].approach_pose())
+                scene.sync()
+                checks.seen.pop(item, None)
+                checks.centres.pop(item, None)
+                checks._turn_to(np.asarray(lab.look_point(where)))
+                checks.stream.reset()
+                checks.target_probability(item)
+                if item in checks.seen:
+                    checks._turn_to(np.asarray(checks.seen[item]))
+                    checks.stream.reset()
+                    checks.target_probability(item)
+                obj = checks.last.perception.objects.get(item) if checks.last is not None and checks.last.perception else None
+                if item not in checks.centres or obj is None or not obj.geometry.has_points:
+                    unseen += 1
+                    continue
+                lo, hi = scene.aabb(item)
+                truth = (lo + hi) / 2
+                true_grasp = lo[2] + (hi[2] - lo[2]) - min(0.04, (hi[2] - lo[2]) / 2)
+                camera = checks.last.perception.pose
+                boxed = checks._resting_too_near(obj, camera)  # the rules that put it by its box alone, before and now
+                if boxed is None:
+                    boxed = checks._before_its_points(obj, camera)
+                points = checks.rig.to_world(_centre_behind(obj.geometry.points, camera.eye)) if boxed is None else boxed
+                estimates = {"points": points, "checks": np.asarray(checks.centres[item])}
+                for name, middle in estimates.items():
+                    grasp = top_grasp_z(support_below(checks, middle), float(middle[2]))
+                    rows[name].append((float(np.hypot(*(middle - truth)[:2])), abs(grasp - true_grasp)))
+        world.close()
+
+    def summary(r):
+        n = len(r)
+        return {"items": n, "xy_error_m": round(sum(a for a, _ in r) / max(n, 1), 4),
+                "grasp_z_error_m": round(sum(b for _, b in r) / max(n, 1), 4),
+                "over_3cm": sum(b > 0.03 for _, b in r), "over_5cm": sum(b > 0.05 for _, b in r)}
+    return {"seeds": [seeds.start, seeds.stop], "unseen": unseen,
+            "baseline_points": summary(rows["points"]), "checks": summary(rows["checks"])}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", default="40:56", help="lab seeds A:B")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    a, _, b = args.seeds.partition(":")
+    result = run(range(int(a), int(b)))
+    if args.json:
+        print(json.dumps(result))
+        return
+    base, new = result["baseline_points"], result["checks"]
+    print(f"item middles, lab seeds {args.seeds} ({new['items']} items seen, {result['unseen']} not)")
+    print(f"{'':24}{'xy err m':>10}{'grasp z err m':>15}{'> 3 cm':>8}{'> 5 cm':>8}")
+    for name, r in (("before (baseline)", base), ("the checks' middle", new)):
+        print(f"{name:24}{r['xy_error_m']:>10.3f}{r['grasp_z_error_m']:>15.3f}{r['over_3cm']:>8}{r['over_5cm']:>8}")
+    ratio = new["grasp_z_error_m"] / base["grasp_z_error_m"] if base["grasp_z_error_m"] else float("nan")
+    print(f"ratio grasp z error (checks / baseline): {ratio:.2f}")
+
+
+if __name__ == "__main__":
+    main()
