@@ -535,7 +535,8 @@ class _FakeStream:
 
         self.holds, self.buffer, self.frames, self.poses, self.pose = set(holds), 2, [], [], None
         geometry = types.SimpleNamespace(has_points=True, points=np.array([[1.2, 0.0, 0.8]] * 20))
-        cup = types.SimpleNamespace(prob=0.9, geometry=geometry, box=(150.0, 100.0, 170.0, 120.0), centre_depth=(1.3, 0.0))
+        # its box from its top (0.85 m) to the table top (0.75 m), 1.3 m ahead of the camera below
+        cup = types.SimpleNamespace(prob=0.9, geometry=geometry, box=(150.0, 208.6, 170.0, 230.8), centre_depth=(1.3, 0.0))
         self.perception = types.SimpleNamespace(objects={"cup": cup},
                                                 pose=CameraPose(288.0, 288.0, 160.0, 120.0, np.array([-0.1, 0.0, 1.25]),
                                                                 np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])))
@@ -568,7 +569,7 @@ def test_vision_checks_on_the_robot_fill_the_buffer_then_answer_and_place_what_t
     assert world.check(atoms, [True, False]) == [1.0, 0.0]  # the look's answer
     assert len(stream.frames) == 2  # the buffer filled (each frame read newer than the last)
     cup = world.poses.item("cup")  # where the stream saw it, placed in the world by the odometry
-    assert cup == pytest.approx(body.to_world(TABLE_STANCE, (1.2, 0.0, 0.8)))
+    assert cup == pytest.approx(body.to_world(TABLE_STANCE, (1.2, 0.0, 0.8)), abs=0.005)
     assert np.allclose(stream.poses[-1].eye, stream.poses[0].eye)  # the camera's pose in the base frame went with each frame
 
 

@@ -14,7 +14,7 @@ import py_trees
 from py_trees.common import Status
 
 from vexm_bt.atoms import Literal
-from vexm_bt.drivers.goals import GoalHandle, GoalStatus
+from vexm_bt.drivers.goals import GoalHandle, GoalStatus, look_outcome
 from vexm_bt.errors import PlanningError
 from vexm_bt.monitor import condition_loss
 
@@ -291,10 +291,9 @@ class Replan(RuntimeBehaviour):
         rt = self.runtime
         names = set(self._about)
         atoms = [lit.atom for lit in self.literals]
-        if look is not None and look.status is GoalStatus.SUCCEEDED:
-            perceived, values = look.result
-        elif look is not None and getattr(look, "error", None) is not None:
-            raise look.error  # what asking at once would have raised (a camera gone quiet)
+        looked = look_outcome(look) if look is not None else None
+        if looked is not None:
+            perceived, values = looked
         else:
             perceived, values = rt.world.perceive_about(self._about), rt.world.sense(atoms)
         seen = dict(perceived)

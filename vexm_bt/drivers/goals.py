@@ -182,3 +182,13 @@ class WorkerGoal(GoalHandle):
         self.stop.set()
         if threading.current_thread() is not self._thread:
             self._thread.join(self.join_s)
+
+
+def look_outcome(goal: GoalHandle):
+    """What an ended look gives (a :class:`WorkerGoal`, or any goal with ``result``): its result where it succeeded,
+    else None (cancelled, or failed without raising). What its work raised is raised here, in the caller's thread,
+    where a look answered at once would have raised it (a camera gone quiet)."""
+    error = getattr(goal, "error", None)
+    if error is not None:
+        raise error
+    return goal.result if goal.status is GoalStatus.SUCCEEDED else None

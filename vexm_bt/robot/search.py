@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from vexm_bt.drivers.goals import GoalHandle, GoalStatus, PhasedGoal
+from vexm_bt.drivers.goals import GoalHandle, GoalStatus, PhasedGoal, look_outcome
 from vexm_bt.records import SearchHandle
 from vexm_bt.robot.body import NEUTRAL_TILT
 from vexm_bt.robot.motion import DriveGoal, move_head, point_head
@@ -168,13 +168,11 @@ class RobotScan(SearchHandle):
             self.fail(f"search step {self.last_action}: {self.current.reason}")
             return  # (a drive of the tour that failed looks from where it stopped)
         if self.looking:
-            error = getattr(self.current, "error", None)
-            if error is not None:
-                raise error  # what the look raised in its thread (a camera gone quiet), as a look in the tick would
-            if self.current.result is None:  # it could not look (cancelled)
+            result = look_outcome(self.current)
+            if result is None:  # it could not look (cancelled)
                 self.fail(f"search: the look ended: {self.current.reason}")
                 return
-            p, perceived = self.current.result
+            p, perceived = result
             self.target_probability = p
             if p >= 0.5:
                 self.perceived = perceived

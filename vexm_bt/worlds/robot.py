@@ -27,7 +27,7 @@ import threading
 from collections.abc import Sequence
 
 from vexm_bt.atoms import Atom
-from vexm_bt.drivers.goals import GoalHandle, GoalStatus, WorkerGoal
+from vexm_bt.drivers.goals import GoalHandle, WorkerGoal, look_outcome
 from vexm_bt.errors import VexmError
 from vexm_bt.planning.steps import Step
 from vexm_bt.records import FaultRecord, SearchHandle
@@ -173,11 +173,9 @@ class RobotWorld(World):
     def check(self, atoms: Sequence[Atom], expected: Sequence[bool]) -> list[float]:
         looked, self._looked = self._looked, None
         if looked is not None and looked[0] == (tuple(atoms), tuple(expected)):
-            goal = looked[1]
-            if goal.status is GoalStatus.SUCCEEDED:
-                return goal.result
-            if goal.error is not None:
-                raise goal.error  # what the check would have raised answering at once (a camera gone quiet)
+            result = look_outcome(looked[1])
+            if result is not None:
+                return result
         return self.sense(atoms, expected)
 
     def sense(self, atoms: Sequence[Atom], expected: Sequence[bool] | None = None) -> list[float]:
