@@ -4,11 +4,13 @@
 
 For each lab seed (``SimWorld`` with vision checks) and each item resting on the table or the shelf,
 the base stands at that landmark's approach stance, the head looks at the landmark, then at where
-the stream saw the item (as a grasp's post-check re-aims), and the stream reads the view. The item's
-middle is taken two ways from the same reading: as before ``_middle_height`` (from its segmented
-points, ``_centre_behind``, or from its box alone where the points are what lies behind it: the
-baseline) and as the checks now keep it (``VisionChecks.centres``: the points' place at the
-height the box shows above the mapped support, ``_middle_height``). Reported: items, the mean
+the stream saw the item (as a grasp's post-check re-aims), and the stream reads the view. Then each
+item of the table is laid on the floor 0.6-1.1 m ahead of the robot at a random heading (the robot
+at the table's stance facing away) and read likewise, the head aimed at it. The item's
+middle is taken two ways from the last reading, as ``VisionChecks._remember`` takes it: as before
+``_middle_height`` (from its segmented points, ``_centre_behind``, or from its box alone where the
+points are what lies behind it: the baseline) and now (the points' place at the height the box
+shows above the mapped support where the box's top is seen from the side, ``_middle_height``). Reported: items, the mean
 horizontal error of the middle, and the error of a grasp from above (the skills' ``grasp_point``:
 near the item's top, from the support's height and twice the middle's height above it): mean, and
 how many are off by more than 3 and 5 cm, with the ratio new / baseline.
@@ -39,6 +41,28 @@ def support_below(checks, point) -> float:
     return max(zs) if zs else 0.0
 
 
+def put_on_floor(scene, lab, item: str, rng) -> bool:
+    """Stand the robot at the table's stance facing away from it and lay ``item`` on the floor 0.6-1.1 m ahead, at any
+    heading (a long tool lengthwise in the view too); False where no free spot was drawn or it did not rest on the floor."""
+    import math
+
+    from vexm_bt.atoms import Atom
+
+    x, y, yaw = scene.layout.props["table"].approach_pose()
+    yaw += math.pi
+    scene.robot.set_pose(x, y, yaw)
+    rects = [p.rect for n, p in scene.layout.props.items() if n not in ("floor", "person")]
+    room = scene.layout.room_rect
+    for _ in range(30):
+        r, b = rng.uniform(0.6, 1.1), yaw + rng.uniform(-0.5, 0.5)
+        px, py = x + r * math.cos(b), y + r * math.sin(b)
+        if room.contains(px, py, -0.3) and not any(rect.contains(px, py, 0.25) for rect in rects):
+            scene.put(item, px, py, 0.0, rng.uniform(-math.pi, math.pi))
+            scene.settle()
+            return Atom("on", (item, "floor")) in lab.truth.state()
+    return False
+
+
 def run(seeds: range) -> dict:
     import numpy as np
 
@@ -53,14 +77,22 @@ def run(seeds: range) -> dict:
         world = SimWorld(SimConfig(seed=seed, checks="vision"))
         lab, checks = world.lab, world.vision
         scene, body = lab.scene, lab.scene.robot
-        for where in SURFACES:
-            on = sorted(a.args[0] for a in lab.truth.state() if a.predicate == "on" and a.args[1] == where and a.args[0] in items)
+        rng = np.random.default_rng(seed)
+        for where in (*SURFACES, "floor"):
+            if where == "floor":  # the items of the table, each put down on the floor ahead of the robot in turn
+                on = sorted(a.args[0] for a in lab.truth.state() if a.predicate == "on" and a.args[1] == "table" and a.args[0] in items)
+            else:
+                on = sorted(a.args[0] for a in lab.truth.state() if a.predicate == "on" and a.args[1] == where and a.args[0] in items)
             for item in on:
-                body.set_pose(*scene.layout.props[where].approach_pose())
+                if where == "floor":
+                    if not put_on_floor(scene, lab, item, rng):
+                        continue
+                else:
+                    body.set_pose(*scene.layout.props[where].approach_pose())
                 scene.sync()
                 checks.seen.pop(item, None)
                 checks.centres.pop(item, None)
-                checks._turn_to(np.asarray(lab.look_point(where)))
+                checks._turn_to(np.asarray(lab.look_point(where)) if where != "floor" else scene.centre(item))
                 checks.stream.reset()
                 checks.target_probability(item)
                 if item in checks.seen:
@@ -68,7 +100,7 @@ def run(seeds: range) -> dict:
                     checks.stream.reset()
                     checks.target_probability(item)
                 obj = checks.last.perception.objects.get(item) if checks.last is not None and checks.last.perception else None
-                if item not in checks.centres or obj is None or not obj.geometry.has_points:
+                if obj is None or obj.prob < 0.5 or not obj.geometry.has_points:
                     unseen += 1
                     continue
                 lo, hi = scene.aabb(item)
@@ -78,20 +110,24 @@ def run(seeds: range) -> dict:
                 boxed = checks._resting_too_near(obj, camera)  # the rules that put it by its box alone, before and now
                 if boxed is None:
                     boxed = checks._before_its_points(obj, camera)
-                points = checks.rig.to_world(_centre_behind(obj.geometry.points, camera.eye)) if boxed is None else boxed
-                estimates = {"points": points, "checks": np.asarray(checks.centres[item])}
+                behind = _centre_behind(obj.geometry.points, camera.eye)
+                estimates = {"points": checks.rig.to_world(behind) if boxed is None else boxed,
+                             "checks": checks._middle_height(obj.box, camera, behind) if boxed is None else boxed}
                 for name, middle in estimates.items():
                     grasp = top_grasp_z(support_below(checks, middle), float(middle[2]))
-                    rows[name].append((float(np.hypot(*(middle - truth)[:2])), abs(grasp - true_grasp)))
+                    rows[name].append((float(np.hypot(*(middle - truth)[:2])), abs(grasp - true_grasp), where))
         world.close()
 
     def summary(r):
         n = len(r)
-        return {"items": n, "xy_error_m": round(sum(a for a, _ in r) / max(n, 1), 4),
-                "grasp_z_error_m": round(sum(b for _, b in r) / max(n, 1), 4),
-                "over_3cm": sum(b > 0.03 for _, b in r), "over_5cm": sum(b > 0.05 for _, b in r)}
-    return {"seeds": [seeds.start, seeds.stop], "unseen": unseen,
-            "baseline_points": summary(rows["points"]), "checks": summary(rows["checks"])}
+        return {"items": n, "xy_error_m": round(sum(a for a, _, _ in r) / max(n, 1), 4),
+                "grasp_z_error_m": round(sum(b for _, b, _ in r) / max(n, 1), 4),
+                "over_3cm": sum(b > 0.03 for _, b, _ in r), "over_5cm": sum(b > 0.05 for _, b, _ in r)}
+    out = {"seeds": [seeds.start, seeds.stop], "unseen": unseen,
+           "baseline_points": summary(rows["points"]), "checks": summary(rows["checks"])}
+    for where in (*SURFACES, "floor"):
+        out[where] = {name: summary([row for row in r if row[2] == where]) for name, r in rows.items()}
+    return out
 
 
 def main() -> None:
@@ -109,6 +145,10 @@ def main() -> None:
     print(f"{'':24}{'xy err m':>10}{'grasp z err m':>15}{'> 3 cm':>8}{'> 5 cm':>8}")
     for name, r in (("before (baseline)", base), ("the checks' middle", new)):
         print(f"{name:24}{r['xy_error_m']:>10.3f}{r['grasp_z_error_m']:>15.3f}{r['over_3cm']:>8}{r['over_5cm']:>8}")
+    for where in (*SURFACES, "floor"):
+        b, c = result[where]["points"], result[where]["checks"]
+        print(f"  on the {where:<6} {c['items']:>3} items: grasp z err {b['grasp_z_error_m']:.3f} -> {c['grasp_z_error_m']:.3f} m,"
+              f" > 5 cm {b['over_5cm']} -> {c['over_5cm']}")
     ratio = new["grasp_z_error_m"] / base["grasp_z_error_m"] if base["grasp_z_error_m"] else float("nan")
     print(f"ratio grasp z error (checks / baseline): {ratio:.2f}")
 

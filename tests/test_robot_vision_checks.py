@@ -171,9 +171,7 @@ def test_an_items_middle_is_as_high_as_its_box_shows_it_above_the_support():
     from vexm_bt.vision.geometry import CameraPose
 
     checks = _checks_over_a_table()
-    down = np.array([math.cos(0.5), 0.0, -math.sin(0.5)])
-    up = np.cross(np.cross(down, np.array([0.0, 0.0, 1.0])), down)
-    camera = CameraPose(280.0, 280.0, 160.0, 120.0, np.array([0.2, 0.0, 1.25]), down, up / np.linalg.norm(up))
+    camera = CameraPose(280.0, 280.0, 160.0, 120.0, np.array([0.2, 0.0, 1.25]), *_looking_down(0.5))
     # a cup 10 cm tall, 8 cm across, on the table 1 m ahead: its box from its far top rim to its near bottom rim
     top_v = camera.project((1.04, 0.0, 0.85))[1]
     bottom_v = camera.project((0.96, 0.0, 0.75))[1]
@@ -185,3 +183,14 @@ def test_an_items_middle_is_as_high_as_its_box_shows_it_above_the_support():
     assert checks._middle_height(box, camera, np.array([1.0, 0.0, 0.95]))[2] == pytest.approx(0.95)
     # nothing mapped under it (the floor is not in this map): the points' height
     assert checks._middle_height(box, camera, np.array([2.0, 1.0, 0.752]))[2] == pytest.approx(0.752)
+    # the same cup seen from above (the camera 0.4 m behind it, 1.4 m up: its top edge's ray comes down at 60
+    # degrees): the box's height is not trusted, the points' is kept
+    steep = CameraPose(280.0, 280.0, 160.0, 120.0, np.array([0.6, 0.0, 1.45]), *_looking_down(1.0))
+    box = (150.0, steep.project((1.04, 0.0, 0.85))[1], 170.0, steep.project((0.96, 0.0, 0.75))[1])
+    assert checks._middle_height(box, steep, np.array([1.0, 0.0, 0.752]))[2] == pytest.approx(0.752)
+
+
+def _looking_down(angle: float):
+    forward = np.array([math.cos(angle), 0.0, -math.sin(angle)])
+    up = np.cross(np.cross(forward, np.array([0.0, 0.0, 1.0])), forward)
+    return forward, up / np.linalg.norm(up)

@@ -61,6 +61,7 @@ NEAR_SLACK = 0.05  # m beyond the sensor's least range that an item without dept
 BACKGROUND_GAP = 0.05  # m: segmented points this much deeper than the box's centre reads are what lies behind the item
 DROP_REACH = 0.2  # m from where the fingers opened over a container that what they let go of lands (it tips, it rolls)
 MIN_LYING = 40  # depth pixels of something lying in a container's inside: a spanner at 1.3 m fills some 600
+STEEPEST_TOP_RAY = 0.75  # m of descent per m of the ray through an item's box's top edge beyond which the box's height is not used
 MAX_ITEM_HEIGHT = 0.4  # m: the tallest item the lab's skills handle (a grasp's height is clipped there too)
 LYING_P = 0.8  # what that depth says of the item let go lying there: something does, whatever the detector missed
 
@@ -181,13 +182,13 @@ class VisionChecks:
 
     def _middle_height(self, box, camera: CameraPose, middle: np.ndarray) -> np.ndarray:
         """The world point of an item's middle (base-frame ``middle``, from its points) at the height its box gives
-        where it rests on a mapped support: halfway between the support and where the ray through the box's top
-        edge passes above the middle. The points alone often miss the item's height: a cup's read at 2 mm above the
-        table top where the segmentation took the table behind it (the grasp from above then closed on the table),
-        a spray bottle's 10 cm too high. The points are kept where the box gives less than half their height
-        (a box short of the item: a bottle's cap). Items on tables and shelves seen from their approach stances:
-        a top grasp's height off by more than 5 cm for 9 of 77 from the points, 2 so (lab seeds 1-15); 14 and 2 of
-        85 on seeds 40-55, never tuned on."""
+        where it rests on a mapped support and is seen from the side: halfway between the support and where the ray
+        through the box's top edge passes above the middle. The points alone often miss the item's height: a cup's
+        read at 2 mm above the table top where the segmentation took the table behind it (the grasp from above then
+        closed on the table), a spray bottle's 10 cm too high. The points are kept where the box gives less than
+        half their height (a box short of the item: a bottle's cap), and where that ray comes down steeper than
+        STEEPEST_TOP_RAY: seen from above (things on the floor), a pixel of slack in the box or a centimetre of
+        depth misjudged moves the top by a centimetre or more (a hammer on the floor read 15 cm tall)."""
         world = self.rig.to_world(middle)
         under = [sup.z for supports, _ in self.map.landmarks.values() for sup in supports
                  if sup.rect.contains(float(world[0]), float(world[1]), 0.02) and sup.z <= world[2] + 0.01]
@@ -195,8 +196,10 @@ class VisionChecks:
             return world
         z0 = max(under)
         top = camera.back_project(np.array([0.5 * (box[0] + box[2])]), np.array([box[1]]), np.array([1.0]))[0] - camera.eye
-        reach = float(np.hypot(*(middle - camera.eye)[:2]))
-        box_height = camera.eye[2] + top[2] * reach / max(float(np.hypot(*top[:2])), 1e-6) - z0
+        slope = -float(top[2]) / max(float(np.hypot(*top[:2])), 1e-6)
+        if slope > STEEPEST_TOP_RAY:
+            return world
+        box_height = camera.eye[2] - slope * float(np.hypot(*(middle - camera.eye)[:2])) - z0
         if box_height < (world[2] - z0):  # half the points' height: the box is short of the item
             return world
         return np.array([world[0], world[1], z0 + 0.5 * min(box_height, MAX_ITEM_HEIGHT)])
