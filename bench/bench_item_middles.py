@@ -147,8 +147,8 @@ def main() -> None:
         print(f"{name:24}{r['xy_error_m']:>10.3f}{r['grasp_z_error_m']:>15.3f}{r['over_3cm']:>8}{r['over_5cm']:>8}")
     for where in (*SURFACES, "floor"):
         b, c = result[where]["points"], result[where]["checks"]
-        print(f"  on the {where:<6} {c['items']:>3} items: grasp z err {b['grasp_z_error_m']:.3f} -> {c['grasp_z_error_m']:.3f} m,"
-              f" > 5 cm {b['over_5cm']} -> {c['over_5cm']}")
+        print(f"  on the {where:<6} {c['items']:>3} items: xy err {b['xy_error_m']:.3f} -> {c['xy_error_m']:.3f} m,"
+              f" grasp z err {b['grasp_z_error_m']:.3f} -> {c['grasp_z_error_m']:.3f} m, > 5 cm {b['over_5cm']} -> {c['over_5cm']}")
     ratio = new["grasp_z_error_m"] / base["grasp_z_error_m"] if base["grasp_z_error_m"] else float("nan")
     print(f"ratio grasp z error (checks / baseline): {ratio:.2f}")
 

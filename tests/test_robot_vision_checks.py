@@ -154,6 +154,10 @@ def test_an_items_middle_lies_behind_the_surface_the_camera_sees():
     hammer = np.vstack([head, handle])
     assert float(np.median(hammer[:, 1])) > 0.09  # the median lies at the head
     assert _centre_behind(hammer, (0.0, 0.0, 1.2))[:2] == pytest.approx((1.0, 0.0), abs=0.02)  # the middle of its length
+    # a spanner lying flat along the line of sight, 0.9-1.1 m ahead: all of it is seen, its middle is the middle of
+    # its points (not behind their median, as a standing thing's)
+    spanner = np.column_stack([np.linspace(0.9, 1.1, 50), np.zeros(50), np.full(50, 0.755)])
+    assert _centre_behind(spanner, (0.0, 0.0, 1.2))[:2] == pytest.approx((1.0, 0.0), abs=0.005)
 
 
 def _checks_over_a_table():

@@ -53,6 +53,7 @@ GRASP_REACH = 0.25  # m: an item last seen this close to where the fingers close
 DEPTH_RANGE = (XTION.min_depth, XTION.max_depth)  # m: what the depth sensor reads; nearer or further reads nothing
 PERSON_TALLEST = 2.0  # m: a person filling the image's height is within PERSON_TALLEST * fy / height of the camera
 PERSON_HAND = 0.07  # m: the width of a hand, so that a hand's box this wide at the sensor's far limit is none
+FLAT = 0.035  # m: an item whose points rise less than this lies flat, its whole top in view
 CENTRE_SHIFT = 0.06  # m: the most an item's middle lies behind the median of the surface seen (half a large item)
 HAND_REACH = 0.8  # m from where a person stands that their hand can be
 ITEM_WIDTH = 0.04  # m: the least width of a held item (a screwdriver's handle), likewise
@@ -805,7 +806,11 @@ def _centre_behind(points: np.ndarray, eye) -> np.ndarray:
     sight, halfway between the points' extremes (their 2nd and 98th percentiles: a hammer's median lies towards its
     head, which shows more points than its handle); along it, behind their median by as far as the points reach
     beyond it (their 90th percentile; at most CENTRE_SHIFT), since the camera sees the near surface (a cup's
-    median lay 4 cm short of its middle, and grasps aimed there closed in front of it)."""
+    median lay 4 cm short of its middle, and grasps aimed there closed in front of it); but for a thing lying flat
+    (its points rise less than FLAT) halfway between their extremes there too, since all its top is seen (a
+    hammer lying along the line of sight was put 6 cm beyond its middle). Items seen from their approach
+    stances and laid on the floor, lab seeds 48-55 (bench/bench_item_middles.py): horizontal error 2.6 -> 1.8 cm
+    on average, on the floor 3.0 -> 1.6 cm."""
     median = np.median(points, axis=0)
     u = median[:2] - np.asarray(eye, dtype=float)[:2]
     norm = float(np.hypot(*u))
@@ -814,7 +819,10 @@ def _centre_behind(points: np.ndarray, eye) -> np.ndarray:
     u = u / norm
     v = np.array([-u[1], u[0]])
     along, across = points[:, :2] @ u, points[:, :2] @ v
-    depth = float(np.median(along)) + float(np.clip(np.percentile(along, 90) - np.median(along), 0.0, CENTRE_SHIFT))
+    if float(np.percentile(points[:, 2], 97) - np.percentile(points[:, 2], 3)) < FLAT:  # lying flat: all of it is seen
+        depth = 0.5 * float(np.percentile(along, 2) + np.percentile(along, 98))
+    else:
+        depth = float(np.median(along)) + float(np.clip(np.percentile(along, 90) - np.median(along), 0.0, CENTRE_SHIFT))
     side = 0.5 * float(np.percentile(across, 2) + np.percentile(across, 98))
     xy = depth * u + side * v
     return np.array([xy[0], xy[1], median[2]])
