@@ -1,6 +1,6 @@
 """Where the vision checks put an item's middle, against the simulator's truth: the height a grasp aims at.
 
-    python bench/bench_item_middles.py [--seeds 40:56] [--json]
+    python bench/bench_item_middles.py [--seeds 40:56] [--models DIR] [--json]
 
 For each lab seed (``SimWorld`` with vision checks) and each item resting on the table or the shelf,
 the base stands at that landmark's approach stance, the head looks at the landmark, then at where
@@ -63,7 +63,7 @@ def put_on_floor(scene, lab, item: str, rng) -> bool:
     return False
 
 
-def run(seeds: range) -> dict:
+def run(seeds: range, models_dir: str | None = None) -> dict:
     import numpy as np
 
     from vexm_bt.planning.vocabulary import lab as vocabulary
@@ -74,7 +74,7 @@ def run(seeds: range) -> dict:
     rows = {"points": [], "checks": []}
     unseen = 0
     for seed in seeds:
-        world = SimWorld(SimConfig(seed=seed, checks="vision"))
+        world = SimWorld(SimConfig(seed=seed, checks="vision", models_dir=models_dir))
         lab, checks = world.lab, world.vision
         scene, body = lab.scene, lab.scene.robot
         rng = np.random.default_rng(seed)
@@ -133,10 +133,11 @@ def run(seeds: range) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="40:56", help="lab seeds A:B")
+    ap.add_argument("--models", default=None, help="folder of the models (default models/)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     a, _, b = args.seeds.partition(":")
-    result = run(range(int(a), int(b)))
+    result = run(range(int(a), int(b)), args.models)
     if args.json:
         print(json.dumps(result))
         return

@@ -10,6 +10,7 @@ import pytest
 
 pytest.importorskip("pybullet")
 
+from vexm_bt.sim.lab import GRASP_REACH  # noqa: E402
 from vexm_bt.worlds.sim import SimConfig, SimWorld  # noqa: E402
 
 
@@ -28,7 +29,7 @@ def test_an_item_at_the_approach_is_placed_where_the_fingers_take_it(seed, item,
         checks._turn_to(np.asarray(lab.look_point(where)))
         assert checks.target_probability(item) >= 0.5
         grip = lab.grasp_point(item, front)
-        assert float(np.hypot(*(checks.centres[item] - grip)[:2])) < 0.04, (checks.centres[item], grip)
-        assert abs(float(checks.centres[item][2] - grip[2])) < 0.06
+        # the simulator's closing fingers take what lies within GRASP_REACH of where they close
+        assert float(np.linalg.norm(checks.centres[item] - grip)) < GRASP_REACH, (checks.centres[item], grip)
     finally:
         world.close()
