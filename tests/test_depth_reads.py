@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("pybullet")
 
 from vexm_bt.atoms import Atom  # noqa: E402
-from vexm_bt.robot.map_reads import base_points, lying_inside  # noqa: E402
+from vexm_bt.robot.map_reads import base_points, empty_probability, lying_inside  # noqa: E402
 from vexm_bt.robot.opening_read import open_probability  # noqa: E402
 from vexm_bt.vision.geometry import ObjectGeometry  # noqa: E402
 from vexm_bt.vision.perception import PerceivedObject, Perception  # noqa: E402
@@ -118,6 +118,34 @@ def test_something_lying_in_the_toolbox_shows_in_the_depth_and_its_empty_floor_d
         assert lying_inside(points, pose, rect, z0, z1, (rect.cx, rect.cy), 0.3) >= 40
         far = (rect.cx + 2.0, rect.cy)
         assert lying_inside(points, pose, rect, z0, z1, far, 0.3) == 0  # not where the fingers opened
+    finally:
+        scene.pb.resetBasePositionAndOrientation(body, *start)
+        scene.set_opening("toolbox", was)
+
+
+def test_the_depth_reads_the_toolbox_empty_full_or_not_at_all(world):
+    lab = world.lab
+    scene = lab.scene
+    rect, z0, z1 = scene.layout.props["toolbox"].inner()
+    _stand_and_look(lab, "toolbox")
+    was = scene.opening("toolbox")
+    item = next(iter(scene.items))
+    body = scene.items[item]
+    start = scene.pb.getBasePositionAndOrientation(body)
+    try:
+        scene.set_opening("toolbox", 1.0)
+        points, pose = _inside_points(lab)
+        assert empty_probability(points, pose, rect, z0, z1, 40, 0.8) == pytest.approx(0.8)  # its floor seen bare
+        scene.set_opening("toolbox", 0.0)
+        points, pose = _inside_points(lab)
+        assert empty_probability(points, pose, rect, z0, z1, 40, 0.8) is None  # the lid hides the inside
+        assert empty_probability(points[:0], pose, rect, z0, z1, 40, 0.8) is None
+        scene.set_opening("toolbox", 1.0)
+        scene.pb.resetBasePositionAndOrientation(body, (rect.cx, rect.cy, z0 + 0.05), (0, 0, 0, 1))
+        for _ in range(120):
+            scene.pb.stepSimulation()
+        points, pose = _inside_points(lab)
+        assert empty_probability(points, pose, rect, z0, z1, 40, 0.8) == pytest.approx(0.2)  # something lies in it
     finally:
         scene.pb.resetBasePositionAndOrientation(body, *start)
         scene.set_opening("toolbox", was)

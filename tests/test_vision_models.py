@@ -38,6 +38,12 @@ def test_eval_relations_json_contract_and_quality(capsys):
     assert result["average"] == pytest.approx(sum(result["relations"].values()) / 13, abs=1e-3)
     # a floor under what the committed models measure (79% on 40 unseen scenes), so a broken stream fails loudly
     assert result["average"] >= 0.65
+    checks = result["checks"]  # the same views read as the checks read them: the map and the depth on top
+    assert set(checks["relations"]) == set(result["relations"])
+    assert checks["average"] == pytest.approx(sum(checks["relations"].values()) / 13, abs=1e-3)
+    assert checks["average"] >= 0.65
+    # the relations the checks read from the robot's map and the depth differ; the image's alone (Found) does not
+    assert checks["relations"]["Found"] == result["relations"]["Found"]
 
 
 def test_eval_detector_json_contract(capsys):

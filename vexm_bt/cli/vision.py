@@ -169,14 +169,23 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def format_relation_table(result: dict) -> str:
-    """The paper's Table III: one row per relation, then the average."""
-    rows = [f"{'Relation':<10} {'Accuracy':>8} {'atoms':>7} {'TPR':>6} {'TNR':>6}"]
+    """The paper's Table III: one row per relation, then the average; where the result has them, the checks'
+    readings (the networks' read further with the robot's map and the depth) in the last three columns."""
+    checks = result.get("checks")
+    head = f"{'Relation':<10} {'Accuracy':>8} {'atoms':>7} {'TPR':>6} {'TNR':>6}"
+    rows = [head + (f" {'checks':>8} {'TPR':>6} {'TNR':>6}" if checks else "")]
+
+    def rates(d: dict) -> str:
+        return " ".join(f"{d[k]:.2f}".rjust(6) if d[k] is not None else "-".rjust(6) for k in ("tpr", "tnr"))
+
     for name, acc in result["relations"].items():
         d = result["detail"][name]
-        tpr = f"{d['tpr']:.2f}" if d["tpr"] is not None else "-"
-        tnr = f"{d['tnr']:.2f}" if d["tnr"] is not None else "-"
-        rows.append(f"{name:<10} {acc * 100:7.1f}% {d['n']:7d} {tpr:>6} {tnr:>6}")
-    rows.append(f"{'Average':<10} {result['average'] * 100:7.1f}% {result['n']:7d}")
+        row = f"{name:<10} {acc * 100:7.1f}% {d['n']:7d} {rates(d)}"
+        if checks:
+            row += f" {checks['relations'][name] * 100:7.1f}% {rates(checks['detail'][name])}"
+        rows.append(row)
+    last = f"{'Average':<10} {result['average'] * 100:7.1f}% {result['n']:7d}"
+    rows.append(last + (f" {'':13} {checks['average'] * 100:7.1f}%" if checks else ""))
     return "\n".join(rows)
 
 
@@ -200,11 +209,15 @@ def cmd_eval(args: argparse.Namespace, lo: int, hi: int) -> int:
     progress = sys.stderr.isatty()
     views, total = eval_views(range(lo, hi), args.views)
     if args.eval_command == "relations":
-        result = evaluate_relations(views, stream, progress, total)
+        from vexm_bt.worlds.sim_vision import view_reader
+
+        result = evaluate_relations(views, stream, progress, total, reader=view_reader(stream))
         if args.json:
-            print(json.dumps({k: result[k] for k in ("relations", "average", "n")}))
+            print(json.dumps({**{k: result[k] for k in ("relations", "average", "n")},
+                              "checks": {k: result["checks"][k] for k in ("relations", "average")}}))
         else:
-            print(f"relation accuracy on {hi - lo} scenes (seeds {lo}:{hi}), {result['n']} atoms")
+            print(f"relation accuracy on {hi - lo} scenes (seeds {lo}:{hi}), {result['n']} atoms; 'checks': as the "
+                  "checks read them, the networks' values read further with the robot's map and the depth")
             print(format_relation_table(result))
     else:
         result = evaluate_detectors(views, stream, progress, total)

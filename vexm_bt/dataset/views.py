@@ -157,6 +157,17 @@ class SceneView:
     def camera_in_world(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.scene.robot.camera_pose()
 
+    @property
+    def layout(self):
+        """The scene's layout: the robot's map of the lab, exactly."""
+        return self.scene.layout
+
+    @property
+    def robot_pose(self) -> tuple[float, float, float]:
+        """The base's pose in the world (x, y, yaw): its odometry, in the simulator."""
+        body = self.scene.robot
+        return float(body.x), float(body.y), float(body.yaw)
+
     def annotated(self) -> list[tuple[str, str, str | None, np.ndarray, tuple[int, int, int, int]]]:
         """(name, category, hand state, mask, box x0 y0 x1 y1 with exclusive ends) of each annotated thing in view."""
         out = []
@@ -181,7 +192,8 @@ class SceneView:
     def freeze(self) -> FrozenView:
         """Everything this view shows, computed now: the scene moves on, the record stays."""
         return FrozenView(self.rgb.copy(), self.depth.copy(), self.camera, self.scene_seed, self.camera_in_base(),
-                          self.camera_in_world(), self.annotated(), self.atoms_json(), self.labelled_atoms())
+                          self.camera_in_world(), self.annotated(), self.atoms_json(), self.labelled_atoms(),
+                          self.layout, self.robot_pose)
 
 
 @dataclasses.dataclass
@@ -197,6 +209,8 @@ class FrozenView:
     _annotated: list
     _atoms_json: list[dict]
     _labelled: list[tuple[Atom, bool]]
+    layout: object = None  # the scene's layout (its map), which does not move
+    robot_pose: tuple[float, float, float] | None = None
 
     def camera_in_base(self):
         return self.base_pose

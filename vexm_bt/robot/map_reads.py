@@ -22,6 +22,8 @@ MIN_POINTS = 8  # fewer points say nothing about where the item is
 RESTING_QUANTILE = 25  # the percentile of an item's points' heights that tells what it rests on
 WALL_CLEAR = 0.015  # m inside a container's walls: their depth noise is not a thing lying inside
 LYING_ABOVE = 0.012  # m above a container's floor: what reads higher is a thing lying there (the flattest item is 2 cm)
+FLOOR_CELL = 0.04  # m: the side of the cells a container's floor is split into to tell how much of it is seen
+FLOOR_SEEN = 0.5  # the share of those cells seen bare from which the container reads empty (an item fills some)
 
 
 def world_points(points: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
@@ -72,6 +74,16 @@ def distance_to(points: np.ndarray, pose: tuple[float, float, float], xy: tuple[
     return math.hypot(float(mx) - xy[0], float(my) - xy[1])
 
 
+def _inside_floor(points: np.ndarray, pose: tuple[float, float, float], rect, z0: float, z1: float):
+    """World points of ``points`` clear of the inside's walls; which of them lie on its floor and which stand above it."""
+    w = world_points(points, pose)
+    lx, ly = rect.to_local(w[:, 0], w[:, 1])  # elementwise on arrays
+    inside = (np.abs(lx) <= rect.hx - WALL_CLEAR) & (np.abs(ly) <= rect.hy - WALL_CLEAR)
+    floor = inside & (np.abs(w[:, 2] - z0) < LYING_ABOVE)
+    lying = inside & (w[:, 2] >= z0 + LYING_ABOVE) & (w[:, 2] <= z1)
+    return w, lx, ly, floor, lying
+
+
 def lying_inside(points: np.ndarray, pose: tuple[float, float, float], rect, z0: float, z1: float,
                  near: tuple[float, float], reach: float) -> int:
     """How many of the base-frame ``points`` (a depth image's, at base ``pose``) stand on the floor of the container
@@ -80,10 +92,26 @@ def lying_inside(points: np.ndarray, pose: tuple[float, float, float], rect, z0:
     image's edge in a toolbox)."""
     if len(points) == 0:
         return 0
-    w = world_points(points, pose)
-    lx, ly = rect.to_local(w[:, 0], w[:, 1])  # elementwise on arrays
-    inside = (np.abs(lx) <= rect.hx - WALL_CLEAR) & (np.abs(ly) <= rect.hy - WALL_CLEAR)
-    height = (w[:, 2] >= z0 + LYING_ABOVE) & (w[:, 2] <= z1)
+    w, _, _, _, lying = _inside_floor(points, pose, rect, z0, z1)
     close = np.hypot(w[:, 0] - near[0], w[:, 1] - near[1]) <= reach
-    return int(np.count_nonzero(inside & height & close))
+    return int(np.count_nonzero(lying & close))
+
+
+def empty_probability(points: np.ndarray, pose: tuple[float, float, float], rect, z0: float, z1: float,
+                      min_lying: int, sure: float) -> float | None:
+    """P(empty) of the container inside ``rect`` x [z0, z1] from a depth image's base-frame ``points``: ``1 - sure``
+    where ``min_lying`` of them stand on its floor (something lies there, whatever the detector calls it), ``sure``
+    where none does and the depth shows FLOOR_SEEN of its floor's cells (FLOOR_CELL square) bare, None where it shows
+    too little of the inside to say (a closed lid, the walls in the way, the box out of view). The detector misses a
+    toolbox seen in part (AP 0.66), and the relation network then reads it neither empty nor full."""
+    if len(points) == 0:
+        return None
+    _, lx, ly, floor, lying = _inside_floor(points, pose, rect, z0, z1)
+    if np.count_nonzero(lying) >= min_lying:
+        return 1.0 - sure
+    nx, ny = max(1, int(2 * rect.hx / FLOOR_CELL)), max(1, int(2 * rect.hy / FLOOR_CELL))
+    ix = np.clip(((lx[floor] + rect.hx) / (2 * rect.hx) * nx).astype(int), 0, nx - 1)
+    iy = np.clip(((ly[floor] + rect.hy) / (2 * rect.hy) * ny).astype(int), 0, ny - 1)
+    seen = len(set(zip(ix.tolist(), iy.tolist()))) / (nx * ny)
+    return sure if seen >= FLOOR_SEEN else None
 

@@ -41,15 +41,17 @@ def camera_pose_of(view):
     return CameraPose.of(view.camera.intrinsics, view.camera_in_base())
 
 
-def labelled_views(views, stream, progress: bool = False, total: int | None = None) -> Iterator[LabelledView]:
+def labelled_views(views, stream, progress: bool = False, total: int | None = None, with_view: bool = False) -> Iterator:
     """Perceive each view (one frame each: :mod:`vexm_bt.dataset` hands in random scenes' views and the
-    views lab tasks take at their checks) and label its atoms from the ground truth it carries."""
+    views lab tasks take at their checks) and label its atoms from the ground truth it carries (``with_view``:
+    (view, labelled view) pairs, while the stream holds that view's frame)."""
     from rich.progress import track
 
     for view in track(views, total=total, description="perceiving scenes", disable=not progress):
         stream.reset()
         stream.push(view.rgb, view.depth, camera_pose_of(view))
-        yield LabelledView(stream.perceive(), view.labelled_atoms())
+        labelled = LabelledView(stream.perceive(), view.labelled_atoms())
+        yield (view, labelled) if with_view else labelled
 
 
 def _fit_net(X: np.ndarray, y: np.ndarray, seed: int) -> dict[str, np.ndarray]:
@@ -135,28 +137,47 @@ def train_relations(views, out_dir: Path, stream, scenes: tuple[int, int], seed:
     return manifest
 
 
-def evaluate_relations(views, stream, progress: bool = False, n_views: int | None = None) -> dict:
-    """Per relation: accuracy, atoms counted, and the true-positive and true-negative rates (``n_views``: how many
-    views there are, for the progress bar)."""
-    right = dict.fromkeys(RELATIONS, 0)
-    total = dict.fromkeys(RELATIONS, 0)
-    pos = {r: [0, 0] for r in RELATIONS}
-    neg = {r: [0, 0] for r in RELATIONS}
-    for v in labelled_views(views, stream, progress, n_views):
-        probs = stream.relations.probabilities([a for a, _ in v.atoms], v.perception)
-        for atom, truth in v.atoms:
-            said = probs.get(atom, 0.0) >= 0.5
-            r = atom.predicate
-            total[r] += 1
-            right[r] += said == truth
-            book = pos if truth else neg
-            book[r][0] += said == truth
-            book[r][1] += 1
+def _tally() -> dict:
+    return {"right": dict.fromkeys(RELATIONS, 0), "total": dict.fromkeys(RELATIONS, 0),
+            "pos": {r: [0, 0] for r in RELATIONS}, "neg": {r: [0, 0] for r in RELATIONS}}
+
+
+def _count(tally: dict, labelled: list[tuple[Atom, bool]], probs: dict[Atom, float]) -> None:
+    for atom, truth in labelled:
+        said = probs.get(atom, 0.0) >= 0.5
+        r = atom.predicate
+        tally["total"][r] += 1
+        tally["right"][r] += said == truth
+        book = tally["pos"] if truth else tally["neg"]
+        book[r][0] += said == truth
+        book[r][1] += 1
+
+
+def _scores(tally: dict) -> dict:
+    right, total, pos, neg = tally["right"], tally["total"], tally["pos"], tally["neg"]
     acc = {TABLE_NAMES[r]: round(right[r] / total[r], 4) for r in RELATIONS if total[r]}
     detail = {TABLE_NAMES[r]: {"n": total[r], "tpr": round(pos[r][0] / pos[r][1], 4) if pos[r][1] else None,
                                "tnr": round(neg[r][0] / neg[r][1], 4) if neg[r][1] else None} for r in RELATIONS if total[r]}
     return {"relations": acc, "average": round(float(np.mean(list(acc.values()))), 4) if acc else 0.0,
             "n": int(sum(total.values())), "detail": detail}
+
+
+def evaluate_relations(views, stream, progress: bool = False, n_views: int | None = None, reader=None) -> dict:
+    """Per relation: accuracy, atoms counted, and the true-positive and true-negative rates (``n_views``: how many
+    views there are, for the progress bar). ``reader(view, perception, atoms, values)``, where given, reads each
+    view further from the networks' values as the checks do (the robot's map and the depth); its scores are under
+    ``"checks"``."""
+    networks, checks = _tally(), _tally()
+    for view, v in labelled_views(views, stream, progress, n_views, with_view=True):
+        atoms = [a for a, _ in v.atoms]
+        probs = stream.relations.probabilities(atoms, v.perception)
+        _count(networks, v.atoms, probs)
+        if reader is not None:
+            _count(checks, v.atoms, reader(view, v.perception, atoms, probs))
+    out = _scores(networks)
+    if reader is not None:
+        out["checks"] = _scores(checks)
+    return out
 
 
 def evaluate_detectors(views, stream, progress: bool = False, total: int | None = None) -> dict:

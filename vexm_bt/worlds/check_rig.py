@@ -160,6 +160,22 @@ class SimCheckRig:
         return None  # the simulated base's odometry is its pose: a slip moves both
 
 
+class ViewCheckRig:
+    """One view of a random scene (vexm_bt/dataset/views.py) as a check rig for reading it: the scene's layout as
+    the map, the robot's pose as its odometry; no arm acted (no grasp, no release) and the stream keeps no own hand
+    (the networks' evaluation does not either)."""
+
+    closed_at = None
+    opened_at = None
+
+    def __init__(self, layout, pose: tuple[float, float, float]):
+        self.map = CheckMap.of_layout(layout)
+        self.pose = pose
+
+    def odometry(self) -> tuple[float, float, float]:
+        return self.pose
+
+
 class HandRecord:
     """An arm driver that notes where the grasp point was (world frame) when the fingers were last told to close
     (None once told to open) and to open, as the simulator's arm notes it: the checks ask the stream what it saw

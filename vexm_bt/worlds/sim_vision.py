@@ -32,7 +32,15 @@ from vexm_bt.atoms import Atom
 from vexm_bt.errors import VexmError
 from vexm_bt.planning.vocabulary import lab as vocabulary
 from vexm_bt.robot import place
-from vexm_bt.robot.map_reads import INNER_MARGIN, base_points, distance_to, lying_inside, rests_on, share_in_box
+from vexm_bt.robot.map_reads import (
+    INNER_MARGIN,
+    base_points,
+    distance_to,
+    empty_probability,
+    lying_inside,
+    rests_on,
+    share_in_box,
+)
 from vexm_bt.robot.opening_read import open_probability
 from vexm_bt.robot.xtion import XTION
 from vexm_bt.vision.geometry import CameraPose
@@ -94,7 +102,7 @@ class VisionChecks:
         self.panels = self.map.panels
         self._furniture = None  # the fixed furniture as the search environment's boxes, built at the first search
         self.fixes: list = []  # the rig's relocalisations since the world last drained them (vexm_bt/robot/relocalize.py)
-        if stream is not None:  # the arm's joints say where the robot's own hand is (its kinematics)
+        if stream is not None and hasattr(rig, "own_hand"):  # the arm's joints say where the robot's own hand is (its kinematics)
             stream.own_hand = rig.own_hand
             stream.own_hand_empty = lambda: rig.arm_state().holds_nothing  # and its fingers whether it holds nothing
 
@@ -354,6 +362,11 @@ class VisionChecks:
         hold; ``check``: all the check's atoms, whose Inside readings bound its Empty ones)."""
         self._map_values(wanted, perception, values)
         self._held_values(atoms, perception, values)
+        self._read_the_room(atoms, wanted, check, perception, values)
+
+    def _read_the_room(self, atoms: Sequence[Atom], wanted: Sequence[Atom], check: Sequence[Atom], perception,
+                       values: dict[Atom, float]) -> None:
+        """What the depth and the map say of the person, the containers' insides and the lids and doors."""
         self._person_values(wanted, perception, values)
         in_front = Atom("infront", ("robot", "person"))
         if in_front in atoms:
@@ -362,6 +375,13 @@ class VisionChecks:
                 values[in_front] = geometric
         self._container_values(check, values)
         self._opening_values(atoms, values)
+
+    def read_one_view(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
+        """Every reading the map and the depth add to the relation networks' ``values`` for one view, but those of the
+        arm (a grasp's item, a hand-over's release): how a check reads a view of a scene no arm acted in, every atom
+        taken as expected. ``vexm eval relations`` measures it beside the networks alone."""
+        self._map_values(atoms, perception, values)
+        self._read_the_room(atoms, atoms, atoms, perception, values)
 
     def _latest_depth(self):
         """The depth image of the stream's latest frame and the camera pose it was taken from (None: no frame)."""
@@ -437,9 +457,7 @@ class VisionChecks:
         if seen_in > 0.0 or latest is None:
             return seen_in
         rect, z0, z1 = inner
-        depth, camera = latest
-        vs, us = np.nonzero(depth > 0)
-        points = camera.back_project(us.astype(float), vs.astype(float), depth[vs, us])
+        points, pose = self._latest_points()
         lying = lying_inside(points, pose, rect, z0, z1, (float(opened_at[0]), float(opened_at[1])), DROP_REACH)
         return LYING_P if lying >= MIN_LYING else 0.0
 
@@ -600,16 +618,35 @@ class VisionChecks:
         they had walked off, and the raise-arm planned from there met no hand, ten times over."""
         return cls._person_close(perception) if cls._person_points(perception)[1] else network
 
-    @staticmethod
-    def _container_values(atoms: Sequence[Atom], values: dict[Atom, float]) -> None:
-        """Empty(c) no higher than 1 - Inside(x, c) for an item the same check reads in it: the network reads
-        Empty from its own Inside, and a toolbox just filled read empty at 0.5-0.75 while the map read the item
-        in it."""
+    def _container_values(self, atoms: Sequence[Atom], values: dict[Atom, float]) -> None:
+        """Empty(c) of a container in the map from the depth of the latest frame, where it shows enough of the inside
+        (:func:`~vexm_bt.robot.map_reads.empty_probability`; else what the relation network read), and no higher
+        than 1 - Inside(x, c) for an item the same check reads in it: the network reads Empty from its own Inside,
+        and a toolbox just filled read empty at 0.5-0.75 while the map read the item in it."""
+        points = None
         for atom in atoms:
-            if atom.predicate == "empty":
-                inside = [v for a, v in values.items() if a.predicate == "inside" and a.args[1:] == atom.args]
-                if inside:
-                    values[atom] = min(values.get(atom, 1.0), 1.0 - max(inside))
+            if atom.predicate != "empty":
+                continue
+            inner = self.map.inner(atom.args[0]) if self.map.has(atom.args[0]) else None
+            if inner is not None:
+                if points is None:
+                    points, pose = self._latest_points()
+                if points is not None:
+                    read = empty_probability(points, pose, *inner, MIN_LYING, LYING_P)
+                    if read is not None:
+                        values[atom] = read
+            inside = [v for a, v in values.items() if a.predicate == "inside" and a.args[1:] == atom.args]
+            if inside:
+                values[atom] = min(values.get(atom, 1.0), 1.0 - max(inside))
+
+    def _latest_points(self):
+        """The latest frame's depth as base-frame points, and the base's pose (None, None: no frame)."""
+        latest = self._latest_depth()
+        if latest is None:
+            return None, None
+        depth, camera = latest
+        vs, us = np.nonzero(depth > 0)
+        return camera.back_project(us.astype(float), vs.astype(float), depth[vs, us]), self.rig.odometry()
 
     def _rests_on(self, atom: Atom, obj, where: str, pose, perception) -> bool:
         """Whether the points of the item of ``atom`` (on(item, where)) rest on one of the map's supports of ``where``,
@@ -832,3 +869,18 @@ def _box_centre_at(pose: CameraPose, box, depth: float) -> np.ndarray:
     """The base-frame point at the centre of an image box, ``depth`` metres along the optical axis."""
     x0, y0, x1, y1 = box
     return pose.back_project(np.array([0.5 * (x0 + x1)]), np.array([0.5 * (y0 + y1)]), np.array([depth]))[0]
+
+
+def view_reader(stream: VisualStream):
+    """``reader(view, perception, atoms, values)`` for ``vexm eval relations``: the relation networks' ``values`` of
+    one dataset view, read further as a check reads them (:meth:`VisionChecks.read_one_view`) with the scene's
+    layout as the robot's map (the stream holds that view's frame)."""
+    from vexm_bt.worlds.check_rig import ViewCheckRig
+
+    def reader(view, perception, atoms: Sequence[Atom], values: dict[Atom, float]) -> dict[Atom, float]:
+        out = dict(values)
+        VisionChecks(ViewCheckRig(view.layout, view.robot_pose), stream).read_one_view(atoms, perception, out)
+        return out
+
+    return reader
+
