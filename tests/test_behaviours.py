@@ -365,6 +365,26 @@ def test_repair_keeps_what_a_camera_left_out_and_drops_what_ground_truth_left_ou
     assert (free in rt.belief) is not perceives_all
 
 
+@pytest.mark.parametrize("told", [True, False])
+def test_repair_keeps_a_failed_literal_the_world_could_not_tell(session, told):
+    """A check's literal read false is written into the belief, unless the world says its look could not tell it (the
+    person's hand out of view: its Free read 0 by eq. 3's p(hand) factor, which says nothing of what it holds)."""
+    free = Atom("free", ("robot", "robothand"))
+    world = DoubleWorld(session, sensed={free: 0.0})
+    world.perceives_all = False
+    world.perceive_about = lambda names: {}
+    world.untold = lambda atoms: set() if told else {a for a in atoms if a == free}
+    rt = runtime_for(session, world)
+    plan = open_toolbox_plan(session)
+    node = PlanNode(plan)
+    setup_tree(node, rt)
+    assert free in rt.belief
+    repair = Replan("pre open", node, len(plan.steps) - 1, (lit("(free robot robothand)"),), None)
+    repair.setup(runtime=rt)
+    repair.tick_once()
+    assert (free in rt.belief) is not told
+
+
 def test_repair_counter_resets_when_an_action_succeeds(session):
     plan = open_toolbox_plan(session)
     world = DoubleWorld(session, noop=lambda name, attempt: attempt == 1)  # every action fails once

@@ -193,3 +193,49 @@ def test_a_repair_puts_an_item_seen_lying_on_the_floor_there_though_the_floor_wa
 
     assert what_a_repair_may_believe(dict(read), perception.prob) == {}  # the floor unseen: not by the seen-objects rule
     assert what_a_repair_may_believe(dict(read), perception.prob, mapped=read) == read
+
+
+def test_the_item_let_go_in_the_toolbox_is_there_by_the_depth_though_the_detector_read_it_weakly(world):
+    """A hammer just dropped in read as a spanner at 0.34: the depth of something lying where the fingers opened
+    says LYING_P, whatever weaker name the detector gave it (the dispose's post-check failed on 0.34)."""
+    from types import SimpleNamespace
+
+    from vexm_bt.worlds.sim_vision import LYING_P
+
+    lab = world.lab
+    scene = lab.scene
+    rect, z0, z1 = scene.layout.props["toolbox"].inner()
+    _stand_and_look(lab, "toolbox")
+    was = scene.opening("toolbox")
+    item = sorted(scene.items)[0]
+    body = scene.items[item]
+    start = scene.pb.getBasePositionAndOrientation(body)
+    arm = lab.rig.arm
+    saved = arm.opened_at
+    try:
+        scene.set_opening("toolbox", 1.0)
+        scene.pb.resetBasePositionAndOrientation(body, (rect.cx, rect.cy, z0 + 0.05), (0, 0, 0, 1))
+        for _ in range(120):
+            scene.pb.stepSimulation()
+        depth, camera, pose = _frame(lab)
+        checks = VisionChecks(SimCheckRig(lab), stream=SimpleNamespace(frames=[(None, None, depth)], pose=camera))
+        checks.let_go = item
+        arm.opened_at = np.array([rect.cx, rect.cy, 0.4])  # the fingers opened over the toolbox
+        centre = base_points(np.array([[rect.cx, rect.cy, z0 + 0.01]]), pose)[0]
+        u, v, d = camera.project(centre)
+        weak = _object("spanner", (u - 10.0, v - 4.0, u + 10.0, v + 4.0), np.zeros((0, 3)), (d, 0.0))
+        weak.prob = 0.34
+        assert _seen_in(camera, weak, pose, (rect, z0, z1))  # the detector did see something in it, weakly
+        assert checks._let_go_inside("toolbox", Perception({"spanner": weak}, camera, (320, 240)), pose) == LYING_P
+        arm.opened_at = np.array([rect.cx + 2.0, rect.cy, 0.4])  # opened elsewhere: not it
+        assert checks._let_go_inside("toolbox", Perception({"spanner": weak}, camera, (320, 240)), pose) == 0.0
+        scene.pb.resetBasePositionAndOrientation(body, *start)
+        scene.set_opening("toolbox", 1.0)
+        depth, camera, pose = _frame(lab)
+        checks.stream = SimpleNamespace(frames=[(None, None, depth)], pose=camera)
+        arm.opened_at = np.array([rect.cx, rect.cy, 0.4])
+        assert checks._let_go_inside("toolbox", Perception({}, camera, (320, 240)), pose) == 0.0  # nothing lies there
+    finally:
+        arm.opened_at = saved
+        scene.pb.resetBasePositionAndOrientation(body, *start)
+        scene.set_opening("toolbox", was)

@@ -117,6 +117,51 @@ def test_a_repair_keeps_what_the_stream_cannot_see():
                    Atom("closeto", ("robot", "table")): 1.0}
 
 
+def test_free_read_in_no_view_that_saw_the_hand_is_untold(lab):
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
+    person, robot = Atom("free", ("person", "hand")), Atom("free", ("robot", "robothand"))
+    on = Atom("on", ("cup", "table"))
+    checks.told = {robot}  # the person seen, their hand not
+    assert checks.untold([person, robot, on]) == {person}
+    checks.told = set()
+    assert checks.untold([person, robot, on]) == {person}  # the robot's own hand is its arm's word
+    checks.told = {person}
+    assert checks.untold([person, robot, on]) == set()
+    from types import SimpleNamespace
+
+    from vexm_bt.worlds.sim_vision import _told_in
+
+    view = SimpleNamespace(objects={"person": SimpleNamespace(prob=0.9), "hand": SimpleNamespace(prob=0.4)})
+    assert _told_in([person, on], view) == set()  # the hand unsure in that view
+    view.objects["hand"].prob = 0.93
+    assert _told_in([person, on], view) == {person}
+
+
+@pytest.mark.parametrize("where, below, free_after", [("at the hand", 0.9, 0.9), ("at the hand", 0.0, 0.1),
+                                                      ("elsewhere", 0.9, 0.1)])
+def test_an_item_let_go_at_the_persons_hand_and_lying_below_leaves_their_hand_free(lab, where, below, free_after):
+    """The crop at the gripper read the person's hand holding after the hammer had slipped from it; the hammer lay
+    on the floor below, and the hand it was meant for got nothing. Not where the fingers opened elsewhere."""
+    from types import SimpleNamespace
+
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
+    hand = np.array([1.0, 0.5, 0.9])
+    checks.located["hand"] = hand
+    checks.let_go = "hammer"
+    opened = hand + (np.array([0.05, 0.0, 0.0]) if where == "at the hand" else np.array([1.0, 0.0, -0.5]))
+    checks.rig = SimpleNamespace(opened_at=opened)
+    looked = []
+    checks._turn_to = lambda point: looked.append(point) or True
+    checks._read_view = lambda atoms: SimpleNamespace(perception=None)
+    checks._map_values = lambda atoms, perception, read: read.update({a: below for a in atoms})
+    free = Atom("free", ("person", "hand"))
+    values = {free: 0.1, Atom("holding", ("person", "hammer")): 0.2}
+    checks._look_below_the_hand_over(list(values), None, values)
+    assert values[free] == pytest.approx(free_after)
+    assert (free in checks.told) is (free_after >= 0.5)
+    assert bool(looked) is (where == "at the hand")
+
+
 def test_the_item_the_fingers_closed_on_is_the_one_held_and_then_the_one_handed_over(lab):
     from vexm_bt.vision.grasp import HOLDS
 

@@ -118,12 +118,14 @@ def test_grasp_step_has_exactly_its_H_and_K(bring_plans):
     assert set(grasp.pre) == set(lits("(free robot robothand)", "(closeto robot shelf)", "(infront robot shelf)",
                                       "(found robot cup)", "(on cup shelf)"))
     assert len(grasp.pre) == 5
-    assert set(grasp.post) == set(lits("(holding robot cup)", "(not (free robot robothand))", "(not (on cup shelf))"))
-    assert len(grasp.post) == 3
-    # bookkeeping: whose hand is whose is read from the belief, never looked at
+    # it ends as the skill does: the arm stowed, its hand away from the person's
+    assert set(grasp.post) == set(lits("(holding robot cup)", "(not (free robot robothand))", "(not (on cup shelf))",
+                                       "(not (closeto robothand hand))"))
+    assert len(grasp.post) == 4
+    # bookkeeping: whose hand is whose and whether the arm is stowed are read from the belief, never looked at
     assert grasp.internal_pre == lits("(hashand robot robothand)")
-    assert grasp.internal_effects == ()
-    assert set(grasp.effects) == set(grasp.post)
+    assert grasp.internal_effects == lits("(armstowed robot)")
+    assert set(grasp.effects) == set(grasp.post) | set(grasp.internal_effects)
     assert grasp.to_json()["pre"] == [str(p) for p in grasp.pre]
 
 
@@ -224,6 +226,21 @@ def test_planning_from_another_state(bring_cup_shelf):
     plans = s.plan(lits("(holding robot cup)"), frozenset(moved))
     (grasp,) = [x for p in plans for x in p.steps if x.action == "grasp"]
     assert grasp.args == ("robot", "robothand", "cup", "floor")
+
+
+def test_a_regrasp_after_a_hand_over_raises_the_arm_again(bring_cup_shelf):
+    """After the person dropped the cup at the hand-over the arm reads stowed, and the belief still says the robot's
+    hand is by the person's (nothing sensed it since): grasp ends with it away (as the skill does), so the plan
+    raises the arm to the person's hand again before handing over instead of a hand-over whose pre-check fails."""
+    s = bring_cup_shelf
+    after_drop = (s.initial_state - {atom("(on cup shelf)"), atom("(closeto robot door)")}) | {
+        atom("(on cup floor)"), atom("(closeto robothand hand)"), atom("(closeto robot person)"),
+        atom("(found robot person)")}
+    plans = s.plan(lits("(holding person cup)"), frozenset(after_drop))
+    names = [x.action for p in plans for x in p.steps]
+    assert "grasp" in names and "hand-over" in names
+    assert "raise-arm" in names[names.index("grasp"):names.index("hand-over")]
+    assert chain_is_valid(s, plans, lits("(holding person cup)"))
 
 
 # ---------------------------------------------------------------- IPC (no language file)

@@ -298,7 +298,8 @@ class Replan(RuntimeBehaviour):
             perceived, values = rt.world.perceive_about(self._about), rt.world.sense(atoms)
         seen = dict(perceived)
         seen.update(rt.perceived.pop(self.target, {}) if self.target else {})
-        seen.update(zip(atoms, values))
+        untold = rt.world.untold(atoms)
+        seen.update((a, v) for a, v in zip(atoms, values) if a not in untold)
         sensed = rt.session.language.is_sensed
         before = set(rt.belief)
         left_out = 0.0 if rt.world.perceives_all else None  # see World.perceives_all

@@ -64,6 +64,11 @@ class World(abc.ABC):
 
     vision = None  # the vision checks (vexm_bt/worlds/sim_vision.py) of a world whose checks look, else None
 
+    def untold(self, atoms: Sequence[Atom]) -> set[Atom]:
+        """Of the atoms the last ``sense`` or look read, those it could not tell (a repair keeps what the belief says
+        of them): none where checks read the truth; where the vision checks look, theirs."""
+        return self.vision.untold(atoms) if self.vision is not None else set()
+
     def record_to(self, folder) -> None:
         """Where the world may write what it saw during a run: the vision checks' mental maps, where it has them."""
         if self.vision is not None and folder is not None:

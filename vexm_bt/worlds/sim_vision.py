@@ -72,6 +72,8 @@ DROP_REACH = 0.2  # m from where the fingers opened over a container that what t
 MIN_LYING = 40  # depth pixels of something lying in a container's inside: a spanner at 1.3 m fills some 600
 STEEPEST_TOP_RAY = 0.75  # m of descent per m of the ray through an item's box's top edge beyond which the box's height is not used
 MAX_ITEM_HEIGHT = 0.4  # m: the tallest item the lab's skills handle (a grasp's height is clipped there too)
+LET_GO_AT_HAND = 0.5  # m: fingers that opened this near where the person's hand was last seen let go at that hand (its
+# point is the depth at its box: a hand-over let go 0.3 m from it)
 LYING_P = 0.8  # what that depth says of the item let go lying there: something does, whatever the detector missed
 
 
@@ -101,6 +103,7 @@ class VisionChecks:
         self.insides = self.map.insides
         self.panels = self.map.panels
         self._furniture = None  # the fixed furniture as the search environment's boxes, built at the first search
+        self.told: set[Atom] = set()  # the Free atoms of the last check read in a view that saw their hand
         self.fixes: list = []  # the rig's relocalisations since the world last drained them (vexm_bt/robot/relocalize.py)
         if stream is not None and hasattr(rig, "own_hand"):  # the arm's joints say where the robot's own hand is (its kinematics)
             stream.own_hand = rig.own_hand
@@ -311,6 +314,7 @@ class VisionChecks:
         self._note_grasp()  # before this view's sightings move the held item's last-seen place to the hand
         first = self.stream.open_channel(atoms)
         self._remember(first.perception)
+        self.told = _told_in(atoms, first.perception)
         values = dict(first.V)
         wanted = [a for k, a in enumerate(atoms) if expected is None or expected[k]]
         self._read_beyond_the_stream(atoms, wanted, atoms, first.perception, values)
@@ -327,6 +331,7 @@ class VisionChecks:
             for focus, group in groups.items():
                 if self._aim(focus, atoms):
                     channel = self._read_view(group)
+                    self.told |= _told_in(group, channel.perception)
                     values.update(channel.V)
                     self._read_beyond_the_stream(group, group, atoms, channel.perception, values)
                     if any(a.predicate == "found" and values.get(a, 0.0) >= 0.5 for a in group):
@@ -338,23 +343,44 @@ class VisionChecks:
         self.last = Channel(tuple(atoms), first.F, values, first.perception, first.timings_ms)
         return self.last
 
+    def untold(self, atoms: Sequence[Atom]) -> set[Atom]:
+        """Of ``atoms``, read by the last check, those it could not tell: Free(agent, hand) of a hand other than the
+        robot's own, read in no view that saw that hand (p >= SEEN). Eq. 3 reads it near 0 then (p(hand) is a
+        factor), which says nothing of whether that hand holds anything: a repair that wrote it (the person's hand
+        too small to be seen from where the robot stood after picking a dropped hammer off the floor) believed the
+        person's hand full, and no hand-over could be planned again. The robot's own hand is its arm's word."""
+        return {a for a in atoms if a.predicate == "free" and a.args[0] != "robot" and a not in self.told}
+
     def _look_below_the_hand_over(self, atoms: Sequence[Atom], expected: Sequence[bool] | None,
                                   values: dict[Atom, float]) -> None:
         """Holding(person, x), for the item the fingers let go of, no higher than 1 - p(x seen lying on the floor
-        below where they opened). The crop at the gripper read the person's hand holding at 1.0 after the spray
-        bottle had slipped from it, and nothing else sees the hand then; a dropped item lies below."""
+        below where they opened); Free(person, hand), where they opened at the person's hand, no lower than that p.
+        The crop at the gripper read the person's hand holding at 1.0 after the spray bottle had slipped from it,
+        and nothing else sees the hand then; a dropped item lies below, and the hand it was meant for (free, or no
+        hand-over could have started) got nothing."""
         opened_at = self.rig.opened_at
+        if opened_at is None or self.let_go is None:
+            return
         held = [a for k, a in enumerate(atoms) if a.predicate == "holding" and a.args == ("person", self.let_go)
                 and (expected is None or expected[k]) and values.get(a, 0.0) >= 0.5]
-        if not held or opened_at is None:
+        free = Atom("free", ("person", "hand"))
+        hand = self.located.get("hand")
+        at_hand = hand is not None and float(np.linalg.norm(np.asarray(opened_at) - hand)) <= LET_GO_AT_HAND
+        unsure_free = free in atoms and at_hand and values.get(free, 0.0) < 0.5
+        if not held and not unsure_free:
             return
         self._turn_to(np.array([opened_at[0], opened_at[1], 0.0]))
         on_floor = Atom("on", (self.let_go, "floor"))
         channel = self._read_view([on_floor])
         read: dict[Atom, float] = {}
         self._map_values([on_floor], channel.perception, read)
+        below = read.get(on_floor, 0.0)
         for atom in held:
-            values[atom] = min(values[atom], 1.0 - read.get(on_floor, 0.0))
+            values[atom] = min(values[atom], 1.0 - below)
+        if unsure_free:
+            values[free] = max(values.get(free, 0.0), below)
+            if below >= 0.5:
+                self.told.add(free)
 
     def _read_beyond_the_stream(self, atoms: Sequence[Atom], wanted: Sequence[Atom], check: Sequence[Atom], perception,
                                 values: dict[Atom, float]) -> None:
@@ -439,9 +465,10 @@ class VisionChecks:
         opened elsewhere, where nothing item-like is seen in it (a drop that missed leaves it empty), or
         where the item itself has been seen since, outside it (a drop that missed, and a hammer read in the
         box the spanner fell beside). Where the segmentation kept no pixel of the item, its box's centre says
-        where it is (see :func:`_seen_in`). Where the detector saw nothing there, the depth may: MIN_LYING pixels
-        of something lying on the inside's floor within DROP_REACH of where the fingers opened (a hammer at the
-        image's edge in the toolbox, its box missed) say LYING_P."""
+        where it is (see :func:`_seen_in`). The depth says it too, whatever the detector saw: MIN_LYING pixels of
+        something lying on the inside's floor within DROP_REACH of where the fingers opened say LYING_P (a hammer
+        at the image's edge in the toolbox, its box missed; a hammer just dropped in, read as a spanner at 0.34
+        with 829 such pixels, whose check failed on it)."""
         inner = self.map.inner(container) if self.map.has(container) else None
         opened_at = self.rig.opened_at
         if perception is None or inner is None or opened_at is None:
@@ -453,13 +480,14 @@ class VisionChecks:
             return 0.0
         seen_in = max((obj.prob for name, obj in perception.objects.items()
                        if name in ITEMS and _seen_in(perception.pose, obj, pose, inner)), default=0.0)
-        latest = self._latest_depth()
-        if seen_in > 0.0 or latest is None:
+        if seen_in >= LYING_P:
+            return seen_in
+        points, pose = self._latest_points()
+        if points is None:
             return seen_in
         rect, z0, z1 = inner
-        points, pose = self._latest_points()
         lying = lying_inside(points, pose, rect, z0, z1, (float(opened_at[0]), float(opened_at[1])), DROP_REACH)
-        return LYING_P if lying >= MIN_LYING else 0.0
+        return max(seen_in, LYING_P if lying >= MIN_LYING else 0.0)
 
     def _note_grasp(self) -> None:
         """Which item the fingers closed on, once per closing (see :meth:`_held_values`)."""
@@ -781,6 +809,12 @@ class VisionChecks:
         mine = [Atom(pred, ("robot", n)) for n in around for pred in place.PLACE_PREDICATES]
         out.update(self._place_values(mine, perception))  # it keeps the atoms place answers (mapped landmarks, the floor)
         return out
+
+
+def _told_in(atoms: Sequence[Atom], perception) -> set[Atom]:
+    """The Free atoms of ``atoms`` whose hand this view saw (see :meth:`VisionChecks.untold`)."""
+    seen = {name for name, obj in perception.objects.items() if obj.prob >= SEEN}
+    return {a for a in atoms if a.predicate == "free" and a.args[-1] in seen}
 
 
 def what_a_repair_may_believe(values: dict[Atom, float], prob, mapped: Collection[Atom] = ()) -> dict[Atom, float]:

@@ -71,15 +71,17 @@
     :effect (and (armstowed ?r) (not (closeto ?h ?ph))))
 
   ;; ---- supply actions: they change the world, and they can fail ----
+  ;; grasp and lift end with the arm stowed, its hand away from the person's (a re-grasp from the floor after a
+  ;; hand-over slipped must raise the arm to the person's hand again)
   (:action grasp
     :parameters (?r - mobile ?h - effector ?x - item ?s - surface)
     :precondition (and (hashand ?r ?h) (free ?r ?h) (closeto ?r ?s) (infront ?r ?s) (found ?r ?x) (on ?x ?s))
-    :effect (and (holding ?r ?x) (not (free ?r ?h)) (not (on ?x ?s))))
+    :effect (and (holding ?r ?x) (not (free ?r ?h)) (not (on ?x ?s)) (armstowed ?r) (not (closeto ?h hand))))
 
   (:action lift
     :parameters (?r - mobile ?h - effector ?x - item ?c - container)
     :precondition (and (hashand ?r ?h) (free ?r ?h) (closeto ?r ?c) (clear ?c) (found ?r ?x) (inside ?x ?c))
-    :effect (and (holding ?r ?x) (not (free ?r ?h)) (not (inside ?x ?c))))
+    :effect (and (holding ?r ?x) (not (free ?r ?h)) (not (inside ?x ?c)) (armstowed ?r) (not (closeto ?h hand))))
 
   (:action place
     :parameters (?r - mobile ?h - effector ?x - item ?s - surface)
