@@ -5,7 +5,9 @@ on it by a repair whether the floor was detected or not (vexm_bt/worlds/sim_visi
 
 from __future__ import annotations
 
+import contextlib
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -20,7 +22,7 @@ from vexm_bt.vision.perception import PerceivedObject, Perception  # noqa: E402
 from vexm_bt.vision.segment import Segment  # noqa: E402
 from vexm_bt.worlds.check_rig import SimCheckRig  # noqa: E402
 from vexm_bt.worlds.sim import SimConfig, SimWorld  # noqa: E402
-from vexm_bt.worlds.sim_vision import DEPTH_RANGE, ITEMS, VisionChecks, _seen_in  # noqa: E402
+from vexm_bt.worlds.sim_vision import DEPTH_RANGE, ITEMS, LYING_P, VisionChecks, _seen_in  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -92,6 +94,32 @@ def test_the_lid_samples_follow_the_hinge():
     assert len(scene.layout.props["table"].lid_samples(0.0)[0]) == 0
 
 
+@contextlib.contextmanager
+def _at_the_open_toolbox(lab):
+    """The robot looking into the toolbox, its lid open; ``drop_in()`` lays an item on the inside's floor and
+    ``take_out()`` puts it back; the lid and the item are as they were afterwards."""
+    scene = lab.scene
+    rect, z0, z1 = scene.layout.props["toolbox"].inner()
+    _stand_and_look(lab, "toolbox")
+    was = scene.opening("toolbox")
+    item = next(iter(scene.items))
+    body = scene.items[item]
+    start = scene.pb.getBasePositionAndOrientation(body)
+
+    def drop_in():
+        scene.pb.resetBasePositionAndOrientation(body, (rect.cx, rect.cy, z0 + 0.05), (0, 0, 0, 1))
+        for _ in range(120):
+            scene.pb.stepSimulation()
+
+    try:
+        scene.set_opening("toolbox", 1.0)
+        yield SimpleNamespace(rect=rect, z0=z0, z1=z1, item=item, drop_in=drop_in,
+                              take_out=lambda: scene.pb.resetBasePositionAndOrientation(body, *start))
+    finally:
+        scene.pb.resetBasePositionAndOrientation(body, *start)
+        scene.set_opening("toolbox", was)
+
+
 def _inside_points(lab):
     depth, camera, pose = _frame(lab)
     vs, us = np.nonzero(depth > 0)
@@ -100,40 +128,22 @@ def _inside_points(lab):
 
 def test_something_lying_in_the_toolbox_shows_in_the_depth_and_its_empty_floor_does_not(world):
     lab = world.lab
-    scene = lab.scene
-    rect, z0, z1 = scene.layout.props["toolbox"].inner()
-    _stand_and_look(lab, "toolbox")
-    was = scene.opening("toolbox")
-    item = next(iter(scene.items))
-    body = scene.items[item]
-    start = scene.pb.getBasePositionAndOrientation(body)
-    try:
-        scene.set_opening("toolbox", 1.0)
+    with _at_the_open_toolbox(lab) as box:
+        rect, z0, z1 = box.rect, box.z0, box.z1
         points, pose = _inside_points(lab)
         assert lying_inside(points, pose, rect, z0, z1, (rect.cx, rect.cy), 0.3) == 0
-        scene.pb.resetBasePositionAndOrientation(body, (rect.cx, rect.cy, z0 + 0.05), (0, 0, 0, 1))
-        for _ in range(120):
-            scene.pb.stepSimulation()
+        box.drop_in()
         points, pose = _inside_points(lab)
         assert lying_inside(points, pose, rect, z0, z1, (rect.cx, rect.cy), 0.3) >= 40
         far = (rect.cx + 2.0, rect.cy)
         assert lying_inside(points, pose, rect, z0, z1, far, 0.3) == 0  # not where the fingers opened
-    finally:
-        scene.pb.resetBasePositionAndOrientation(body, *start)
-        scene.set_opening("toolbox", was)
 
 
 def test_the_depth_reads_the_toolbox_empty_full_or_not_at_all(world):
     lab = world.lab
     scene = lab.scene
-    rect, z0, z1 = scene.layout.props["toolbox"].inner()
-    _stand_and_look(lab, "toolbox")
-    was = scene.opening("toolbox")
-    item = next(iter(scene.items))
-    body = scene.items[item]
-    start = scene.pb.getBasePositionAndOrientation(body)
-    try:
-        scene.set_opening("toolbox", 1.0)
+    with _at_the_open_toolbox(lab) as box:
+        rect, z0, z1 = box.rect, box.z0, box.z1
         points, pose = _inside_points(lab)
         assert empty_probability(points, pose, rect, z0, z1, 40, 0.8) == pytest.approx(0.8)  # its floor seen bare
         scene.set_opening("toolbox", 0.0)
@@ -141,14 +151,9 @@ def test_the_depth_reads_the_toolbox_empty_full_or_not_at_all(world):
         assert empty_probability(points, pose, rect, z0, z1, 40, 0.8) is None  # the lid hides the inside
         assert empty_probability(points[:0], pose, rect, z0, z1, 40, 0.8) is None
         scene.set_opening("toolbox", 1.0)
-        scene.pb.resetBasePositionAndOrientation(body, (rect.cx, rect.cy, z0 + 0.05), (0, 0, 0, 1))
-        for _ in range(120):
-            scene.pb.stepSimulation()
+        box.drop_in()
         points, pose = _inside_points(lab)
         assert empty_probability(points, pose, rect, z0, z1, 40, 0.8) == pytest.approx(0.2)  # something lies in it
-    finally:
-        scene.pb.resetBasePositionAndOrientation(body, *start)
-        scene.set_opening("toolbox", was)
 
 
 def _object(name: str, box, points: np.ndarray, centre_depth):
@@ -198,44 +203,34 @@ def test_a_repair_puts_an_item_seen_lying_on_the_floor_there_though_the_floor_wa
 def test_the_item_let_go_in_the_toolbox_is_there_by_the_depth_though_the_detector_read_it_weakly(world):
     """A hammer just dropped in read as a spanner at 0.34: the depth of something lying where the fingers opened
     says LYING_P, whatever weaker name the detector gave it (the dispose's post-check failed on 0.34)."""
-    from types import SimpleNamespace
-
-    from vexm_bt.worlds.sim_vision import LYING_P
-
     lab = world.lab
-    scene = lab.scene
-    rect, z0, z1 = scene.layout.props["toolbox"].inner()
-    _stand_and_look(lab, "toolbox")
-    was = scene.opening("toolbox")
-    item = sorted(scene.items)[0]
-    body = scene.items[item]
-    start = scene.pb.getBasePositionAndOrientation(body)
     arm = lab.rig.arm
     saved = arm.opened_at
-    try:
-        scene.set_opening("toolbox", 1.0)
-        scene.pb.resetBasePositionAndOrientation(body, (rect.cx, rect.cy, z0 + 0.05), (0, 0, 0, 1))
-        for _ in range(120):
-            scene.pb.stepSimulation()
+
+    def let_go_inside(perception_of) -> float:
         depth, camera, pose = _frame(lab)
         checks = VisionChecks(SimCheckRig(lab), stream=SimpleNamespace(frames=[(None, None, depth)], pose=camera))
-        checks.let_go = item
-        arm.opened_at = np.array([rect.cx, rect.cy, 0.4])  # the fingers opened over the toolbox
-        centre = base_points(np.array([[rect.cx, rect.cy, z0 + 0.01]]), pose)[0]
+        checks.let_go = box.item
+        return checks._let_go_inside("toolbox", Perception(perception_of(camera, pose), camera, (320, 240)), pose)
+
+    def weak_spanner(camera, pose):
+        centre = base_points(np.array([[box.rect.cx, box.rect.cy, box.z0 + 0.01]]), pose)[0]
         u, v, d = camera.project(centre)
         weak = _object("spanner", (u - 10.0, v - 4.0, u + 10.0, v + 4.0), np.zeros((0, 3)), (d, 0.0))
         weak.prob = 0.34
-        assert _seen_in(camera, weak, pose, (rect, z0, z1))  # the detector did see something in it, weakly
-        assert checks._let_go_inside("toolbox", Perception({"spanner": weak}, camera, (320, 240)), pose) == LYING_P
-        arm.opened_at = np.array([rect.cx + 2.0, rect.cy, 0.4])  # opened elsewhere: not it
-        assert checks._let_go_inside("toolbox", Perception({"spanner": weak}, camera, (320, 240)), pose) == 0.0
-        scene.pb.resetBasePositionAndOrientation(body, *start)
-        scene.set_opening("toolbox", 1.0)
-        depth, camera, pose = _frame(lab)
-        checks.stream = SimpleNamespace(frames=[(None, None, depth)], pose=camera)
-        arm.opened_at = np.array([rect.cx, rect.cy, 0.4])
-        assert checks._let_go_inside("toolbox", Perception({}, camera, (320, 240)), pose) == 0.0  # nothing lies there
+        assert _seen_in(camera, weak, pose, (box.rect, box.z0, box.z1))  # the detector did see something in it, weakly
+        return {"spanner": weak}
+
+    try:
+        with _at_the_open_toolbox(lab) as box:
+            over = np.array([box.rect.cx, box.rect.cy, 0.4])  # the fingers opened over the toolbox
+            box.drop_in()
+            arm.opened_at = over
+            assert let_go_inside(weak_spanner) == LYING_P
+            arm.opened_at = over + np.array([2.0, 0.0, 0.0])  # opened elsewhere: not it
+            assert let_go_inside(weak_spanner) == 0.0
+            box.take_out()
+            arm.opened_at = over
+            assert let_go_inside(lambda camera, pose: {}) == 0.0  # nothing lies there
     finally:
         arm.opened_at = saved
-        scene.pb.resetBasePositionAndOrientation(body, *start)
-        scene.set_opening("toolbox", was)
