@@ -179,6 +179,32 @@ def test_an_item_without_segmented_pixels_is_placed_by_its_boxs_centre(world):
     assert checks.insides  # the map has the inside the rule reads
 
 
+def test_an_item_without_segmented_pixels_lying_on_the_floor_is_on_it_and_makes_the_floor_close(world):
+    """A hammer dropped on the floor, seen at 0.7 with no pixel of it kept: its box's centre at the depth read there
+    places it (the repair had read no place of it and found no plan; the floor's closeness, read from the items
+    lying within reach, failed every approach to the floor)."""
+    lab = world.lab
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
+    odo = lab.rig.base.odometry()
+    camera = checks._pose()
+    item = sorted(ITEMS)[0]
+    on_floor = Atom("on", (item, "floor"))
+    for ahead, reach in ((0.8, True), (1.6, False)):
+        spot = np.array([[odo.x + ahead * math.cos(odo.theta), odo.y + ahead * math.sin(odo.theta), 0.02]])
+        u, v, depth = camera.project(base_points(spot, (odo.x, odo.y, odo.theta))[0])
+        obj = _object(item, (u - 12.0, v - 5.0, u + 12.0, v + 5.0), np.zeros((0, 3)), (depth, 0.0))
+        perception = Perception({item: obj}, camera, (320, 240))
+        read = {on_floor: 0.4}  # what the network read
+        checks._map_values([on_floor], perception, read)
+        assert read[on_floor] == pytest.approx(0.84), ahead
+        pose = (odo.x, odo.y, odo.theta)
+        assert checks._item_on_floor_within_reach(perception, pose) == (pytest.approx(0.84) if reach else 0.0), ahead
+    nothing = _object(item, (150.0, 160.0, 180.0, 190.0), np.zeros((0, 3)), (0.0, 1.0))  # no depth read at its centre
+    read = {on_floor: 0.4}
+    checks._map_values([on_floor], Perception({item: nothing}, camera, (320, 240)), read)
+    assert read[on_floor] == 0.4
+
+
 def test_a_repair_puts_an_item_seen_lying_on_the_floor_there_though_the_floor_was_not_detected(world):
     lab = world.lab
     checks = VisionChecks(SimCheckRig(lab), stream=None)

@@ -361,6 +361,18 @@ def test_an_item_seen_in_the_container_the_hand_let_go_over_is_the_one_let_go_wh
         arm.opened_at = saved
 
 
+def test_an_item_seen_surely_clear_of_the_toolbox_is_not_in_it_whatever_the_network_read(lab):
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
+    rect, z0, _ = lab.scene.layout.props["toolbox"].inner()
+    inside = Atom("inside", ("hammer", "toolbox"))
+    off = rect.hx + 0.3  # on the floor 0.3 m beyond the inside's end
+    beside = (rect.cx + off * math.cos(rect.yaw), rect.cy + off * math.sin(rect.yaw), 0.0)
+    for prob, where, expected in ((0.95, beside, 0.05), (0.6, beside, 0.59), (0.95, (rect.cx, rect.cy, z0), 0.95)):
+        values = {inside: 0.59}  # the network read it in the box
+        checks._map_values([inside], _perception_with(lab, "hammer", where, prob=prob), values)
+        assert values[inside] == pytest.approx(expected), (prob, where)  # lowered; not surely seen: kept; in it: raised
+
+
 def test_a_spot_behind_the_near_wall_is_hidden_and_one_by_the_far_wall_is_seen(lab):
     from vexm_bt.robot.head import seen_over_walls
     inner = lab.scene.layout.props["toolbox"].inner()

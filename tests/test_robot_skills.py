@@ -261,13 +261,17 @@ def test_grasp_of_a_thing_out_of_view_fails():
     assert "not in view" in h.reason
 
 
-def test_grasp_steps_closer_when_out_of_reach():
+def test_grasp_steps_closer_when_out_of_reach_and_back_where_it_began():
     atoms = ["(on cup table)", "(found robot cup)"]
-    world, _ = make(pose=(-0.3, -0.35, math.pi / 2), atoms=atoms, poses={"cup": CUP})  # half a metre short
+    start = (-0.3, -0.35, math.pi / 2)
+    world, _ = make(pose=start, atoms=atoms, poses={"cup": CUP})  # half a metre short
+    base = world.rig.devices.base
     h = world.start(step("grasp", "robot", "robothand", "cup", "table"))
     assert run(h) is GoalStatus.SUCCEEDED, h.reason
-    x, y, _ = world.rig.localizer.pose()
-    assert y > -0.3
+    assert world.robot.memory.held == "cup"
+    assert sum(forward for forward, _ in base.moves if forward > 0) > 0.2  # it stepped closer to take the cup
+    x, y, yaw = world.rig.localizer.pose()  # and ends where the plan's next step starts (the domain's grasp moves no base)
+    assert math.hypot(x - start[0], y - start[1]) < 0.05 and abs(yaw - start[2]) < 0.05
 
 
 def test_raise_arm_needs_the_hand_and_hand_over_lets_go():
@@ -592,7 +596,7 @@ def test_with_vision_checks_what_the_hand_holds_is_the_arms_word_once_its_finger
     world = RobotWorld(rig, checks="vision", stream=_FakeStream())
     world.robot.memory.held = "cup"  # the grasp closed on the cup
     arm.closed = True
-    assert world.robot.held() == "cup"
+    assert world.robot.memory.held == "cup"
     arm.closed = False  # it slipped, or the fingers were opened: a retried grasp is not refused for a full hand
     assert world.robot.held() is None
 

@@ -11,6 +11,7 @@ from vexm_bt.atoms import Atom, parse_literal  # noqa: E402
 from vexm_bt.drivers.goals import GoalStatus  # noqa: E402
 from vexm_bt.errors import VexmError  # noqa: E402
 from vexm_bt.planning.steps import ActionKind, Step  # noqa: E402
+from vexm_bt.sim.drivers import TOP_PITCHES  # noqa: E402
 from vexm_bt.sim.faults import FaultInjector, parse_faults  # noqa: E402
 from vexm_bt.worlds.sim import SimConfig, SimWorld  # noqa: E402
 
@@ -146,14 +147,15 @@ def test_a_dropped_spanner_is_picked_up_off_the_floor_without_an_approach(kind):
         assert [r.kind for r in world.drain_faults()] == [kind]
         assert floor_is_close_for(world, "spanner")  # so the repair plan is look-down and grasp, no approach
         body = world.scene.robot
-        stood = (body.x, body.y)
+        stood = (body.x, body.y, body.yaw)
         assert run_step(world, "look-down", R, "spanner", "floor") == (GoalStatus.SUCCEEDED, "")
+        assert not world.lab.reachable(world.lab.grasp_point("spanner", front=False), TOP_PITCHES)  # it must step closer
         assert run_step(world, "grasp", R, H, "spanner", "floor") == (GoalStatus.SUCCEEDED, "")
         assert world.truth.holds(Atom("holding", (R, "spanner")))
         moved = ((body.x - stood[0]) ** 2 + (body.y - stood[1]) ** 2) ** 0.5
-        assert 0.0 < moved <= 1.0  # it stepped closer, no further than STEP_CLOSER
+        assert moved < 0.05 and abs(body.yaw - stood[2]) < 0.05  # and back where it stood: the domain's grasp moves no base
         if kind == "place_miss":
-            assert run_step(world, "turn", R, "toolbox") == (GoalStatus.SUCCEEDED, "")
+            assert world.truth.holds(Atom("infront", (R, "toolbox")))  # so the plan's dispose needs no turn
             assert run_step(world, "dispose", R, H, "spanner", "toolbox") == (GoalStatus.SUCCEEDED, "")
             assert world.truth.holds(Atom("inside", ("spanner", "toolbox")))
     finally:
@@ -164,7 +166,6 @@ def test_a_dropped_spanner_is_picked_up_off_the_floor_without_an_approach(kind):
 def test_a_dropped_item_lands_where_a_grasp_picks_it_up(item):
     import math
 
-    from vexm_bt.sim.drivers import TOP_PITCHES
     from vexm_bt.sim.lab import SIDEWAYS, STEP_CLOSER, ActionGoal
 
     world = SimWorld(SimConfig(seed=2, checks="oracle"), init_of(f"putaway-{item}-table"))
@@ -188,7 +189,6 @@ def test_a_put_steps_back_in_when_the_hand_no_longer_reaches_the_box():
     # a grasp off the floor may leave the robot still close to the toolbox but out of the arm's reach of it
     import math
 
-    from vexm_bt.sim.drivers import TOP_PITCHES
 
     world = SimWorld(SimConfig(seed=3, checks="oracle"), init_of("putaway-spanner-table"))
     lab, body = world.lab, world.scene.robot

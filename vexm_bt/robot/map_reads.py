@@ -5,7 +5,8 @@ odometry places them in the world, where the map has every container's inside bo
 surface's support rectangle and height (the floor is a support at height 0 over the room). These
 are the geometric halves of Inside and On: the relation networks have few views of items in an
 open toolbox or lying on the floor to learn from, and the points say it directly. The checks take
-the larger of the network's value and p(item) where the points agree (vexm_bt/worlds/sim_vision.py).
+the larger of the network's value and p(item) where the points agree, and no more than 1 - p(item) for
+Inside where they lie clear of the container (vexm_bt/worlds/sim_vision.py).
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ WALL_CLEAR = 0.015  # m inside a container's walls: their depth noise is not a t
 LYING_ABOVE = 0.012  # m above a container's floor: what reads higher is a thing lying there (the flattest item is 2 cm)
 FLOOR_CELL = 0.04  # m: the side of the cells a container's floor is split into to tell how much of it is seen
 FLOOR_SEEN = 0.5  # the share of those cells seen bare from which the container reads empty (an item fills some)
+CLEAR_OF_BOX = 0.05  # m around a container's inside within which none of an item's points lie where it is clear of it (a hammer
+# lying beside the toolbox came within 9.5 cm of its inside)
 
 
 def world_points(points: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
@@ -52,12 +55,18 @@ def share_in_box(points: np.ndarray, pose: tuple[float, float, float], rect, z0:
     return float(np.mean(in_rect & (w[:, 2] >= z0 - margin) & (w[:, 2] <= z1 + margin)))
 
 
-def rests_on(points: np.ndarray, pose: tuple[float, float, float], supports) -> bool:
+def clear_of_box(points: np.ndarray, pose: tuple[float, float, float], rect, z0: float, z1: float) -> bool:
+    """Whether the item these points are of lies clear of the box (none of them within CLEAR_OF_BOX of it): the
+    geometric half of not Inside, told only where enough points say where the item is."""
+    return len(points) >= MIN_POINTS and share_in_box(points, pose, rect, z0, z1, CLEAR_OF_BOX) == 0.0
+
+
+def rests_on(points: np.ndarray, pose: tuple[float, float, float], supports, min_points: int = MIN_POINTS) -> bool:
     """Whether the item these points are of rests on one of ``supports`` (each a ``rect`` and a height ``z``): the
     points' median lies over the rectangle, and their lower quartile's height between a little below the support's
     and half an item above it (not the median's: a spray bottle standing on the floor, its box cut off by the image's
     bottom edge, showed its top half only, its median 0.19 m up)."""
-    if len(points) < MIN_POINTS:
+    if len(points) < min_points:
         return False
     w = world_points(points, pose)
     mx, my, _ = np.median(w, axis=0)
@@ -66,9 +75,10 @@ def rests_on(points: np.ndarray, pose: tuple[float, float, float], supports) -> 
                for sup in supports)
 
 
-def distance_to(points: np.ndarray, pose: tuple[float, float, float], xy: tuple[float, float]) -> float:
+def distance_to(points: np.ndarray, pose: tuple[float, float, float], xy: tuple[float, float],
+                min_points: int = MIN_POINTS) -> float:
     """The floor distance from ``xy`` to the median of the points in the world (inf with too few points)."""
-    if len(points) < MIN_POINTS:
+    if len(points) < min_points:
         return math.inf
     mx, my, _ = np.median(world_points(points, pose), axis=0)
     return math.hypot(float(mx) - xy[0], float(my) - xy[1])

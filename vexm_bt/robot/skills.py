@@ -410,12 +410,22 @@ def _pick(r: Robot, item: str, where: str) -> list[Phase]:
         return None
 
     def adjust():
+        state["stance"] = r.pose()
         if r.reachable(state["grip"], pitches):
             return square() if front else None
         pose = r.pose_to_reach(state["grip"], pitches)
         if pose is None:
             return f"{item} is out of the arm's reach"
         return r.go_to(pose, "step closer")
+
+    def step_back():
+        # the domain's grasp moves no base: the plan's next step starts where this one did (a grasp off the floor
+        # that stepped closer left the robot no longer by the person, or no longer facing the toolbox)
+        x, y, yaw = state["stance"]
+        now = r.pose()
+        if math.hypot(now[0] - x, now[1] - y) < 0.02 and abs(math.atan2(math.sin(now[2] - yaw), math.cos(now[2] - yaw))) < 0.02:
+            return None
+        return r.go_to((x, y, yaw), "step back")
 
     def square():
         # a hand from the front turns what it takes when it points down later, about its own cross axis: with the
@@ -445,7 +455,7 @@ def _pick(r: Robot, item: str, where: str) -> list[Phase]:
 
     return [r.do(check), adjust, r.hand(False), r.reach(pre, pitches, clamp=True, name="pre-grasp"),
             r.reach(lambda: state["grip"], pitches, name=f"reach {item}"), r.hand(True), r.do(took),
-            r.reach(lifted, (*pitches, *TOP_PITCHES), clamp=True, name="lift"), _retract(r), r.stow()]
+            r.reach(lifted, (*pitches, *TOP_PITCHES), clamp=True, name="lift"), _retract(r), r.stow(), step_back]
 
 
 def _retract(r: Robot) -> Phase:

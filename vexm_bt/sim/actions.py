@@ -204,7 +204,18 @@ def _pick(lab: Lab, step: str, item: str, where: str, fault: str | None) -> list
             return None
         if pose == "unreachable":
             return f"{item} is out of the arm's reach"
+        body = scene.robot
+        state["stance"] = (body.x, body.y, body.yaw)
         return lab.rig.base.go_to(lab.path_to(pose[:2]), pose[2], "step closer")
+
+    def step_back():
+        # the domain's grasp moves no base: the plan's next step starts where this one did (a grasp off the floor
+        # that stepped closer left the robot no longer by the person, or no longer facing the toolbox, and the next
+        # step's pre-check failed on it)
+        if "stance" not in state:
+            return None
+        x, y, yaw = state["stance"]
+        return lab.rig.base.go_to(lab.path_to((x, y)), yaw, "step back")
 
     def pre():
         grip = lab.grasp_point(item, front)
@@ -223,7 +234,7 @@ def _pick(lab: Lab, step: str, item: str, where: str, fault: str | None) -> list
 
     phases = [lab.do(check), adjust, lab.hand(False), lab.reach(pre, pitches, clamp=True, name="pre-grasp"),
               lab.reach(lambda: state["grip"], pitches, name=f"reach {item}"), lab.hand(True), lab.do(attach),
-              lab.reach(lifted, (*pitches, *TOP_PITCHES), clamp=True, name="lift"), _retract(lab), lab.stow()]
+              lab.reach(lifted, (*pitches, *TOP_PITCHES), clamp=True, name="lift"), _retract(lab), lab.stow(), step_back]
     if fault == "grasp_slip":
         phases += lab.drop_near_robot("grasp_slip", step, item)
     return phases

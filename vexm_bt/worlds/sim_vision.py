@@ -34,7 +34,9 @@ from vexm_bt.planning.vocabulary import lab as vocabulary
 from vexm_bt.robot import place
 from vexm_bt.robot.map_reads import (
     INNER_MARGIN,
+    MIN_POINTS,
     base_points,
+    clear_of_box,
     distance_to,
     empty_probability,
     lying_inside,
@@ -75,6 +77,7 @@ MAX_ITEM_HEIGHT = 0.4  # m: the tallest item the lab's skills handle (a grasp's 
 LET_GO_AT_HAND = 0.5  # m: fingers that opened this near where the person's hand was last seen let go at that hand (its
 # point is the depth at its box: a hand-over let go 0.3 m from it)
 LYING_P = 0.8  # what that depth says of the item let go lying there: something does, whatever the detector missed
+CLEAR_SEEN = 0.8  # p(item) from which its points seen clear of a container say it is not in it
 
 
 class VisionChecks:
@@ -435,8 +438,11 @@ class VisionChecks:
         supports: p(item) when the item's back-projected points (placed in the world by the odometry) lie in that
         box or rest on that support (vexm_bt/robot/map_reads.py), else what the relation network read. The network
         has few views of items in the open toolbox or on the floor to learn from; the points and the map say it
-        directly. Only ever raised, and only for the atoms given (a check passes the ones it expects to hold); never
-        On for an item whose box lies at the robot's hand (see :meth:`_at_robot_hand`)."""
+        directly. Raised, and only for the atoms given (a check passes the ones it expects to hold); never On for an
+        item whose box lies at the robot's hand (see :meth:`_at_robot_hand`). Inside is also lowered, to no more than
+        1 - p(item), where the item is seen surely (CLEAR_SEEN) with its points clear of the container
+        (:func:`~vexm_bt.robot.map_reads.clear_of_box`): the network read a hammer lying on the floor 0.2 m beside
+        the open toolbox in it at 0.59, and a put-away whose dispose had missed ended in success."""
         if perception is None:
             return
         pose = self.rig.odometry()
@@ -445,18 +451,28 @@ class VisionChecks:
                 continue
             item, where = atom.args
             obj = perception.objects.get(item)
-            if obj is None or not self.map.has(where) or not obj.geometry.has_points:
+            if obj is None or not self.map.has(where):
+                continue
+            points = _where_seen(perception.pose, obj)
+            if not len(points):
                 continue
             if atom.predicate == "inside":
                 inner = self.map.inner(where)
-                agrees = inner is not None and share_in_box(obj.geometry.points, pose, *inner) >= 0.5
+                agrees = inner is not None and share_in_box(points, pose, *inner) >= 0.5
             else:
-                agrees = self._rests_on(atom, obj, where, pose, perception)
+                agrees = self._rests_on(atom, obj, where, pose, perception, points)
             if agrees:
                 values[atom] = max(values.get(atom, 0.0), obj.prob)
         for atom in atoms:
             if atom.predicate == "inside" and len(atom.args) == 2 and atom.args[0] == self.let_go:
                 values[atom] = max(values.get(atom, 0.0), self._let_go_inside(atom.args[1], perception, pose))
+        for atom in atoms:
+            if atom.predicate != "inside" or len(atom.args) != 2 or not self.map.has(atom.args[1]):
+                continue
+            obj, inner = perception.objects.get(atom.args[0]), self.map.inner(atom.args[1])
+            if (obj is not None and obj.prob >= CLEAR_SEEN and inner is not None and obj.geometry.has_points
+                    and clear_of_box(obj.geometry.points, pose, *inner)):
+                values[atom] = min(values.get(atom, 0.0), 1.0 - obj.prob)
 
     def _let_go_inside(self, container: str, perception, pose) -> float:
         """p of the item the hand let go of lying in ``container``, by what is seen there: where the arm says the
@@ -676,14 +692,17 @@ class VisionChecks:
         vs, us = np.nonzero(depth > 0)
         return camera.back_project(us.astype(float), vs.astype(float), depth[vs, us]), self.rig.odometry()
 
-    def _rests_on(self, atom: Atom, obj, where: str, pose, perception) -> bool:
+    def _rests_on(self, atom: Atom, obj, where: str, pose, perception, points=None) -> bool:
         """Whether the points of the item of ``atom`` (on(item, where)) rest on one of the map's supports of ``where``,
-        the item neither in a container nor at the robot's hand."""
-        return (rests_on(obj.geometry.points, pose, self.map.supports(where)) and not self._in_a_container(obj, pose)
-                and not self._at_robot_hand(atom.args[0], perception))
+        the item neither in a container nor at the robot's hand. ``points``: where it was seen (its segmented points,
+        or the one point of :func:`_where_seen`)."""
+        points = obj.geometry.points if points is None else points
+        one = not obj.geometry.has_points  # the point at its box's centre says as much as it can
+        return (rests_on(points, pose, self.map.supports(where), min_points=1 if one else MIN_POINTS)
+                and not self._in_a_container(points, pose) and not self._at_robot_hand(atom.args[0], perception))
 
-    def _in_a_container(self, obj, pose) -> bool:
-        return any(share_in_box(obj.geometry.points, pose, *inner) >= 0.5 for inner in self.insides)
+    def _in_a_container(self, points, pose) -> bool:
+        return any(share_in_box(points, pose, *inner) >= 0.5 for inner in self.insides)
 
     def _place_values(self, atoms: Sequence[Atom], perception=None) -> dict[Atom, float]:
         """The atoms about the robot's place, from the base's odometry and the map; for the floor the larger of
@@ -706,10 +725,10 @@ class VisionChecks:
             return 0.0
         best = 0.0
         for name, obj in perception.objects.items():
-            if name in LANDMARKS or name in ("robothand", "hand") or not obj.geometry.has_points:
-                continue
-            if (distance_to(obj.geometry.points, pose, pose[:2]) <= place.FLOOR_REACH
-                    and self._rests_on(Atom("on", (name, "floor")), obj, "floor", pose, perception)):
+            points = _where_seen(perception.pose, obj) if name not in LANDMARKS and name not in ("robothand", "hand") else ()
+            one = not obj.geometry.has_points  # placed by its box's centre (see _where_seen)
+            if len(points) and (distance_to(points, pose, pose[:2], min_points=1 if one else MIN_POINTS) <= place.FLOOR_REACH
+                                and self._rests_on(Atom("on", (name, "floor")), obj, "floor", pose, perception, points)):
                 best = max(best, obj.prob)
         return best
 
@@ -849,10 +868,18 @@ def _seen_in(camera: CameraPose, obj, pose, inner) -> bool:
     """Whether a perceived object lies in the world box ``inner`` (the base at ``pose``): half its segmented points
     do; where the segmentation kept none (a thin spanner lying on the toolbox's red floor: its colour model found
     no pixel of it, and the detector saw it at 0.84), the point at its box's centre at the depth read there."""
+    points = _where_seen(camera, obj)
+    return len(points) > 0 and share_in_box(points, pose, *inner) >= 0.5
+
+
+def _where_seen(camera: CameraPose, obj) -> np.ndarray:
+    """The base-frame points that say where a perceived object is: its segmented points; where the segmentation
+    kept none, the point at its box's centre at the depth read there (a hammer dropped on the floor, seen at 0.7
+    with no pixel of it kept, had no place read, and the repair found no plan); else none."""
     if obj.geometry.has_points:
-        return share_in_box(obj.geometry.points, pose, *inner) >= 0.5
+        return obj.geometry.points
     depth = obj.centre_depth[0]
-    return depth > 0 and share_in_box(_box_centre_at(camera, obj.box, depth)[None, :], pose, *inner) > 0.0
+    return _box_centre_at(camera, obj.box, depth)[None, :] if depth > 0 else np.zeros((0, 3))
 
 
 def _point_towards(pose: CameraPose, obj, target: np.ndarray, width: float) -> np.ndarray | None:
