@@ -692,13 +692,10 @@ class VisionChecks:
         vs, us = np.nonzero(depth > 0)
         return camera.back_project(us.astype(float), vs.astype(float), depth[vs, us]), self.rig.odometry()
 
-    def _rests_on(self, atom: Atom, obj, where: str, pose, perception, points=None) -> bool:
-        """Whether the points of the item of ``atom`` (on(item, where)) rest on one of the map's supports of ``where``,
-        the item neither in a container nor at the robot's hand. ``points``: where it was seen (its segmented points,
-        or the one point of :func:`_where_seen`)."""
-        points = obj.geometry.points if points is None else points
-        one = not obj.geometry.has_points  # the point at its box's centre says as much as it can
-        return (rests_on(points, pose, self.map.supports(where), min_points=1 if one else MIN_POINTS)
+    def _rests_on(self, atom: Atom, obj, where: str, pose, perception, points: np.ndarray) -> bool:
+        """Whether the item of ``atom`` (on(item, where)), seen at ``points`` (:func:`_where_seen`), rests on one of the
+        map's supports of ``where``, the item neither in a container nor at the robot's hand."""
+        return (rests_on(points, pose, self.map.supports(where), min_points=_points_needed(obj))
                 and not self._in_a_container(points, pose) and not self._at_robot_hand(atom.args[0], perception))
 
     def _in_a_container(self, points, pose) -> bool:
@@ -725,10 +722,11 @@ class VisionChecks:
             return 0.0
         best = 0.0
         for name, obj in perception.objects.items():
-            points = _where_seen(perception.pose, obj) if name not in LANDMARKS and name not in ("robothand", "hand") else ()
-            one = not obj.geometry.has_points  # placed by its box's centre (see _where_seen)
-            if len(points) and (distance_to(points, pose, pose[:2], min_points=1 if one else MIN_POINTS) <= place.FLOOR_REACH
-                                and self._rests_on(Atom("on", (name, "floor")), obj, "floor", pose, perception, points)):
+            if name in LANDMARKS or name in ("robothand", "hand"):
+                continue
+            points = _where_seen(perception.pose, obj)
+            if (distance_to(points, pose, pose[:2], min_points=_points_needed(obj)) <= place.FLOOR_REACH
+                    and self._rests_on(Atom("on", (name, "floor")), obj, "floor", pose, perception, points)):
                 best = max(best, obj.prob)
         return best
 
@@ -880,6 +878,12 @@ def _where_seen(camera: CameraPose, obj) -> np.ndarray:
         return obj.geometry.points
     depth = obj.centre_depth[0]
     return _box_centre_at(camera, obj.box, depth)[None, :] if depth > 0 else np.zeros((0, 3))
+
+
+def _points_needed(obj) -> int:
+    """How many of :func:`_where_seen`'s points say where ``obj`` is: MIN_POINTS of its segmented ones, or the one at
+    its box's centre (it says as much as it can)."""
+    return MIN_POINTS if obj.geometry.has_points else 1
 
 
 def _point_towards(pose: CameraPose, obj, target: np.ndarray, width: float) -> np.ndarray | None:
