@@ -33,3 +33,34 @@ def test_an_item_at_the_approach_is_placed_where_the_fingers_take_it(seed, item,
         assert float(np.linalg.norm(checks.centres[item] - grip)) < GRASP_REACH, (checks.centres[item], grip)
     finally:
         world.close()
+
+
+@pytest.mark.parametrize(("seed", "stance", "reaim"), [
+    # the sensor's least range bounds the depth along the optical axis, not the straight line: a cup at the left
+    # edge of the picture, its front 0.865 m from the camera but 0.77 m deep, read no depth, and its points were
+    # the table top behind it; placed by them, 13 cm beyond its middle, the grasp closed on nothing ten times
+    (9807, (-0.45, 0.18, 1.49), False),
+    # re-aimed at it, half its points were the table top round its foot: placed by them it lay 6 cm beyond
+    (9807, (-0.45, 0.18, 1.49), True),
+    (9817, (-0.19, 0.12, 1.6), True),
+])
+def test_a_cup_seen_from_beside_the_table_is_placed_where_the_fingers_take_it(seed, stance, reaim):
+    """Stances a base fault left the robot at in bring episodes of the lab in-process (--world sim-robot)."""
+    from vexm_bt.trees import load_tree
+
+    loaded = load_tree("trees/bring_object.yaml", {"object": "cup", "source": "table"})
+    world = SimWorld(SimConfig(seed=seed, checks="vision"), set(loaded.session.initial_state))
+    try:
+        lab = world.lab
+        lab.scene.robot.set_pose(*stance)
+        lab.scene.sync()
+        checks = world.vision
+        checks._turn_to(np.asarray(lab.look_point("table")))
+        assert checks.target_probability("cup") >= 0.5
+        if reaim:
+            checks._turn_to(checks.seen["cup"])  # as a grasp's post-check re-aims at it
+            assert checks.target_probability("cup") >= 0.5
+        grip = lab.grasp_point("cup", False)
+        assert float(np.linalg.norm(checks.centres["cup"] - grip)) < GRASP_REACH, (checks.centres["cup"], grip)
+    finally:
+        world.close()

@@ -69,6 +69,8 @@ HAND_REACH = 0.8  # m from where a person stands that their hand can be
 ITEM_WIDTH = 0.04  # m: the least width of a held item (a screwdriver's handle), likewise
 NO_DEPTH = 0.5  # the share of a box's centre without depth from which the object is nearer than the sensor reads
 NEAR_SLACK = 0.05  # m beyond the sensor's least range that an item without depth may still lie
+SUPPORT_BAND = 0.01  # m above a support within which an item's points are the support itself
+OFF_SUPPORT_SHARE = 0.2  # of an item's points that must lie above its support for those alone to place it
 BACKGROUND_GAP = 0.05  # m: segmented points this much deeper than the box's centre reads are what lies behind the item
 DROP_REACH = 0.2  # m from where the fingers opened over a container that what they let go of lands (it tips, it rolls)
 MIN_LYING = 40  # depth pixels of something lying in a container's inside: a spanner at 1.3 m fills some 600
@@ -175,8 +177,9 @@ class VisionChecks:
             if near is not None:  # its points are the surface behind it
                 self.seen[name] = self.centres[name] = near
             elif obj.geometry.has_points:
-                self.seen[name] = rig.to_world(np.median(obj.geometry.points, axis=0))
-                self.centres[name] = self._middle_height(obj.box, camera, _centre_behind(obj.geometry.points, camera.eye))
+                points = self._off_the_support(obj.geometry.points)
+                self.seen[name] = rig.to_world(np.median(points, axis=0))
+                self.centres[name] = self._middle_height(obj.box, camera, _centre_behind(points, camera.eye))
             else:
                 continue
             self.seen_p[name] = obj.prob
@@ -194,6 +197,20 @@ class VisionChecks:
             if point is not None and float(np.hypot(*(point - points[0])[:2])) <= HAND_REACH:
                 self.located["hand"] = rig.to_world(point)
         self.located_at = time.monotonic()
+
+    def _off_the_support(self, points: np.ndarray) -> np.ndarray:
+        """An item's segmented points (base frame) without those that lie on the mapped support under them (within
+        SUPPORT_BAND of its top): those are the support, which the segmentation took with the item. Kept whole where
+        fewer than OFF_SUPPORT_SHARE of them rise above it. Seen from 0.83 m, half a cup's points were the table
+        round its foot; placed by them (behind their median, as a standing thing) it lay 6 cm beyond its middle, and
+        the grasp closed on nothing ten times."""
+        world = self.rig.to_world(np.median(points, axis=0))
+        under = [sup.z for supports, _ in self.map.landmarks.values() for sup in supports
+                 if sup.rect.contains(float(world[0]), float(world[1]), 0.02) and sup.z <= world[2] + 0.01]
+        if not under:
+            return points
+        above = points[points[:, 2] > max(under) + SUPPORT_BAND]
+        return above if len(above) >= OFF_SUPPORT_SHARE * len(points) else points
 
     def _middle_height(self, box, camera: CameraPose, middle: np.ndarray) -> np.ndarray:
         """The world point of an item's middle (base-frame ``middle``, from its points) at the height its box gives
@@ -242,7 +259,10 @@ class VisionChecks:
                 wx, wy = self.rig.to_world(hit)[:2]
                 if t > 0 and sup.rect.contains(float(wx), float(wy), 0.02) and (best is None or t < best[0]):
                     best = (t, hit, sup.z)
-        if best is None or float(np.linalg.norm(best[1] - camera.eye)) > DEPTH_RANGE[0] + NEAR_SLACK:
+        # t is the depth along the optical axis (the ray is 1 m axial), which is what the sensor's range bounds: an item
+        # off to the side of the picture lies further by the straight line than it reads (a cup at the picture's left
+        # edge, 0.865 m away, lay 0.77 m deep, before the sensor's least range; its points were the table behind it)
+        if best is None or best[0] > DEPTH_RANGE[0] + NEAR_SLACK:
             return None
         t, front, z0 = best
         flat = float(np.hypot(*(front - camera.eye)[:2]))
