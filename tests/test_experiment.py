@@ -115,6 +115,24 @@ def test_json_totals_are_the_sums_of_the_recorded_episodes(finished):
         assert start["event"] == "run_start" and start["episode"] == r["episode"] and start["armed"] == r["faults"]
     config_json = json.loads((out / "experiment.json").read_text())
     assert config_json["task"] == "putaway" and config_json["checks"] == "oracle"
+    assert "world" not in config_json  # the sim world's folders keep the configuration (and fingerprint) they had
+
+
+def test_the_robot_world_in_process_arms_the_lab_device_level_faults(tmp_path, capsys):
+    out = tmp_path / "robot"
+    code = main(["experiment", "--task", "bring", "--episodes", "1", "--seeds", "1:2", "--checks", "oracle", "--faults",
+                 "base_turned:1", "--world", "sim-robot", "--out", str(out), "--json"])
+    totals = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert code == EXIT_OK and totals["episodes"] == 1
+    assert json.loads((out / "experiment.json").read_text())["world"] == "sim-robot"
+    for r in lines(out):
+        s = r["summary"]
+        assert s["world"] == "sim-robot" and s["faults_scored"]
+        assert [f["kind"] for f in s["faults"]] == ["base_turned"]  # armed once: the first base motion it could hit
+        events = [json.loads(x) for x in (out / "episodes" / r["episode"] / "events.jsonl").read_text().splitlines()]
+        assert events[0]["event"] == "robot" and events[0]["devices"]["base"]["type"] == "loopback"
+        assert sum(e["event"] == "fault" for e in events) == 1
+    assert totals["faults_injected"] == 1
 
 
 def test_workers_give_the_same_episodes_as_one_process(finished, tmp_path):

@@ -106,3 +106,25 @@ def test_a_worker_goal_gives_its_result_its_error_or_stops_at_its_next_wait():
     assert goal.poll() is GoalStatus.RUNNING
     goal.cancel()
     assert goal.status is GoalStatus.CANCELLED and goal.error is None and not goal._thread.is_alive()
+
+
+def test_a_search_that_finds_the_person_moves_where_the_robot_will_go_to_them():
+    """With vision the approach goes where the checks last saw the person (SeenPerception); a search that found them
+    after they walked off must update that place, or the approach that follows ends where it began (bring 9804 in
+    the lab in-process: the robot stood still ten times)."""
+    import numpy as np
+
+    world = vision_world(_FakeCamera())
+    walked_to = np.array([1.2, -0.8, 1.0])
+    world.vision.target_probability = lambda target: 0.9 if target == "person" else 0.0
+    world.vision.perceive_about = lambda names: {}
+    before = world.poses.person_seen
+    world.vision.located["person"] = walked_to
+    search = world.search("person", 3)
+    for _ in range(200):
+        if search.poll().done:
+            break
+        time.sleep(0.01)
+    assert search.status is GoalStatus.SUCCEEDED  # found
+    assert world.poses.person_seen is not None and world.poses.person_seen[:2] == pytest.approx(tuple(walked_to[:2]))
+    assert world.poses.person_seen != before

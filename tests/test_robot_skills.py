@@ -13,6 +13,7 @@ import pytest
 
 from tests.emulators.fake_robot import FakeArm, FakeBase, FakePanTilt
 from vexm_bt.atoms import Atom
+from vexm_bt.drivers.base import ArmState
 from vexm_bt.drivers.goals import GoalStatus
 from vexm_bt.errors import VexmError
 from vexm_bt.planning.steps import ActionKind, Step
@@ -618,3 +619,38 @@ def test_with_a_perception_of_poses_only_what_lies_on_a_surface_comes_from_the_m
     poses = Poses(m, Seen())
     assert poses.items_on("table") == ["cup"] and poses.items_on("floor") == ["hammer"]  # the person is no item
     assert sorted(map(tuple, poses.others("cup"))) == [(1.5, -1.0, 0.03)]
+
+
+class _EmptyHandArm(FakeArm):
+    """An arm whose fingers close all the way: whatever was read there, they met nothing."""
+
+    def state(self) -> ArmState:
+        return ArmState(self.joints, self.closed, closure=1.0 if self.closed else 0.0)
+
+
+def test_a_top_grasp_that_closed_on_nothing_aims_lower_next_time():
+    tall = (-0.3, 0.8, 0.85)  # read 20 cm tall on the table
+    atoms = ["(on cup table)", "(found robot cup)", "(free robot robothand)"]
+    world, _ = make(pose=TABLE_STANCE, atoms=atoms, poses={"cup": tall}, arm=_EmptyHandArm())
+    arm = world.rig.devices.arm
+    heights = []
+    for _ in range(5):
+        arm.commands.clear()
+        assert run(world.start(step("grasp", "robot", "robothand", "cup", "table"))) is GoalStatus.SUCCEEDED
+        reach = [c[1] for c in arm.commands if c[0] == "joints"][1]
+        heights.append(round(float(_tcp(world, body.from_jaco(reach))[2]), 3))
+    # first where its top was read, then 4 cm lower for each miss there, never below 2 cm above the table
+    assert heights == pytest.approx([0.91, 0.87, 0.83, 0.79, 0.77], abs=1e-3)
+    assert len(world.robot.memory.missed["cup"]) == 5
+
+
+def test_raise_arm_steps_closer_when_the_hand_is_beyond_reach():
+    hand = [1.45, -1.45, 1.0]
+    world, _ = make(pose=(1.5, -2.6, math.pi / 2), atoms=["(holding robot cup)"], poses={"person": [1.5, -1.2, 0.9], "hand": hand})
+    assert not world.robot.reachable(np.array(hand) - 0.08 * world.robot.towards(np.array(hand)), body.FRONT_PITCHES)
+    base = world.rig.devices.base
+    h = world.start(step("raise-arm", "robot", "robothand", "person", "hand"))
+    assert run(h) is GoalStatus.SUCCEEDED, h.reason
+    assert sum(forward for forward, _ in base.moves if forward > 0) > 0.1  # it stepped towards the hand
+    q = body.from_jaco(world.rig.devices.arm.joints)
+    assert float(np.linalg.norm(np.array(_tcp(world, q)) - hand)) < 0.12  # and its hand ended by the person's

@@ -60,7 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--problem")
     p.add_argument("--param", action="append", default=[], metavar="K=V")
     p.add_argument("--allow-include", action="append", default=[], metavar="DIR", help="a folder the tree's includes may also read from (besides the tree's folder and trees/)")
-    p.add_argument("--world", default=RUN.world, choices=["symbolic", "sim"])
+    p.add_argument("--world", default=RUN.world, choices=["symbolic", "sim", "sim-robot"],
+                   help="sim-robot: the robot world (skills over drivers) on the simulated lab in-process, as on a served robot")
     p.add_argument("--robot", default=None, metavar="FILE",
                    help="run on the robot this robot YAML describes, through its drivers (e.g. robots/lab_hw.yaml)")
     p.add_argument("--checks", default=None, choices=["vision", "oracle"],
@@ -264,7 +265,8 @@ def cmd_sim_serve(args) -> int:
         from vexm_bt.trees import load_tree, parse_params
 
         init = set(load_tree(args.tree, parse_params(args.param)).session.initial_state)
-    from vexm_bt.serve import ServeOptions, serve
+    from vexm_bt.serve import serve
+    from vexm_bt.serve.loop import ServeOptions
 
     return serve(ServeOptions(seed=args.seed, robot_file=robot, faults=args.faults, rate=args.rate, port=args.port,
                               init_atoms=init))

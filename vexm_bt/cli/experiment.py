@@ -26,6 +26,8 @@ def add_parsers(sub) -> None:
     p.add_argument("--ray", default=None, metavar="ADDRESS", help="spread episodes over a Ray cluster (extra 'ray'; 'local' starts one)")
     p.add_argument("--checks", default="vision", choices=["vision", "oracle"], help="who answers the checks (as vexm run)")
     p.add_argument("--search", default="scan", choices=["scan", "policy"], help="the visual search (as vexm run)")
+    p.add_argument("--world", default="sim", choices=["sim", "sim-robot"],
+                   help="sim-robot: the robot world's skills over the lab's devices in-process (as vexm run)")
     p.add_argument("--json", action="store_true", help="print the totals as one JSON object on the last line")
 
     p = sub.add_parser("report", help="tables, PNG figures and an HTML page of an experiment folder")
@@ -52,7 +54,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if args.ray and args.workers != 1:
         raise VexmError("--workers and --ray do not go together", fix="drop --workers: Ray places the episodes")
     config = ExperimentConfig(task=args.task, episodes=args.episodes, seeds=parse_seed_range(args.seeds),
-                              faults=parse_shares(args.faults), checks=args.checks, search=args.search)
+                              faults=parse_shares(args.faults), checks=args.checks, search=args.search, world=args.world)
     with _Progress(f"{args.task} x{args.episodes}", enabled=sys.stderr.isatty()) as progress:
         try:
             totals = run_experiment(config, args.out, workers=args.workers, ray_address=args.ray,

@@ -147,9 +147,12 @@ class WorkerGoal(GoalHandle):
     What it returns is ``result``; what it raises is ``error`` (the goal fails), for the caller to raise where a
     blocking call would have. ``cancel()`` waits up to ``join_s`` for the work to end, so that no device command
     of it comes after the caller stops the devices.
+
+    ``inline``: the work runs here and now, and the goal is done when made: where the devices move only when
+    polled (a lab in lockstep) a thread would only race the tick loop for nothing.
     """
 
-    def __init__(self, name: str, work: Callable[[threading.Event], object], join_s: float = 2.0):
+    def __init__(self, name: str, work: Callable[[threading.Event], object], join_s: float = 2.0, inline: bool = False):
         super().__init__(name)
         self.stop = threading.Event()
         self.result: object = None
@@ -157,6 +160,10 @@ class WorkerGoal(GoalHandle):
         self.join_s = join_s
         self.elapsed_s = 0.0  # how long the work ran (once it ended)
         self._work = work
+        self._thread: threading.Thread | None = None
+        if inline:
+            self._run()
+            return
         self._thread = threading.Thread(target=self._run, name=f"goal: {name}", daemon=True)
         self._thread.start()
 
@@ -175,12 +182,13 @@ class WorkerGoal(GoalHandle):
 
     def wait(self, timeout: float | None = None) -> GoalStatus:
         """Block until the work ends (or ``timeout``): for callers that are not ticking."""
-        self._thread.join(timeout)
+        if self._thread is not None:
+            self._thread.join(timeout)
         return self.status
 
     def _cancel(self) -> None:
         self.stop.set()
-        if threading.current_thread() is not self._thread:
+        if self._thread is not None and threading.current_thread() is not self._thread:
             self._thread.join(self.join_s)
 
 

@@ -169,11 +169,7 @@ class JacoRosbridge(Arm):
         reason = self.check_cartesian(tuple(xyz))
         if reason:
             return DoneGoal(name, error=f"refused, not sent: {reason}")
-        qx, qy, qz, qw = self.config.tool_orientation
-        pose = {"header": {"seq": 0, "stamp": {"secs": 0, "nsecs": 0}, "frame_id": f"{self.config.robot_name}_link_base"},
-                "pose": {"position": dict(zip("xyz", map(float, xyz))),
-                         "orientation": {"x": qx, "y": qy, "z": qz, "w": qw}}}
-        return self._send("pose", name, {"pose": pose})
+        return self._send("pose", name, pose_goal(self.config, xyz))
 
     def set_hand(self, closed: bool) -> GoalHandle:
         value = self.config.finger_closed if closed else self.config.finger_open
@@ -238,6 +234,13 @@ class JacoRosbridge(Arm):
 
     def _on_ready(self, *_args) -> None:
         self._link_up = True  # roslibpy reconnected and resubscribes by itself
+
+
+def pose_goal(config: JacoConfig, xyz) -> dict:
+    """The kinova-ros ``arm_pose`` goal for the tool at ``xyz`` (m, the arm's base frame), pointing as configured."""
+    qx, qy, qz, qw = config.tool_orientation
+    return {"pose": {"header": {"seq": 0, "stamp": {"secs": 0, "nsecs": 0}, "frame_id": f"{config.robot_name}_link_base"},
+                     "pose": {"position": dict(zip("xyz", map(float, xyz))), "orientation": {"x": qx, "y": qy, "z": qz, "w": qw}}}}
 
 
 def connect_rosbridge(roslibpy: Any, cfg: Any, url: str, fix: str) -> Any:

@@ -420,8 +420,9 @@ def _approach(err: float, top: float, decel: float, gain: float, least: float) -
 class _MoveRelative(GoalHandle):
     """Rotate, then drive, commanding velocities on each SIP until odometry says done."""
 
-    def __init__(self, base: P2OSBase, name: str, forward: float, rotate: float):
+    def __init__(self, base: P2OSBase, name: str, forward: float, rotate: float, now=time.monotonic):
         super().__init__(name)
+        self.now = now  # the clock of the deadline (an in-process lab's sim time: vexm_bt.serve.loopback)
         cfg = base.config
         self.base, self.forward = base, forward
         self.v_max, self.w_max = base.clip_velocity(cfg.move_linear, cfg.move_angular)
@@ -432,18 +433,22 @@ class _MoveRelative(GoalHandle):
         self.origin = start
         nominal = abs(rotate) / self.w_max + abs(forward) / self.v_max
         self.timeout = 1.5 * nominal + cfg.move_timeout_margin  # 1.5: braking and the final approach take longer
-        self.deadline = time.monotonic() + self.timeout
+        self.deadline = now() + self.timeout
         self._lock_step = threading.Lock()
 
     def step(self, sip: SIP) -> None:
         """One control step, run by the I/O thread on each SIP."""
+        self.control(sip.stall_left, sip.stall_right)
+
+    def control(self, stall_left: bool, stall_right: bool) -> None:
+        """One control step on the odometry now: a velocity command, or the goal's end."""
         with self._lock_step:
             if self.status.done:
                 return
-            if sip.stall_left or sip.stall_right:
-                side = " and ".join(s for s, f in (("left", sip.stall_left), ("right", sip.stall_right)) if f)
+            if stall_left or stall_right:
+                side = " and ".join(s for s, f in (("left", stall_left), ("right", stall_right)) if f)
                 return self._abort(f"Pioneer {side} wheel stalled")
-            if time.monotonic() > self.deadline:
+            if self.now() > self.deadline:
                 return self._abort(f"Pioneer move did not finish within {self.timeout:.1f} s")
             cfg, pose = self.base.config, self.base.odometry()
             if self.phase == "rotate":

@@ -27,7 +27,8 @@ from typing import Any, Protocol
 from websockets.asyncio.server import ServerConnection, serve
 from websockets.exceptions import ConnectionClosed
 
-ACTIVE, PREEMPTED, SUCCEEDED, ABORTED = 1, 2, 3, 4
+from vexm_bt.emulate.actionlib import ABORTED, ACTIVE, PREEMPTED, SUCCEEDED  # noqa: F401  (importers take them from here too)
+
 FINGER_RAD_PER_UNIT = math.radians(80) / 6800
 STATUS_KEEP = 5.0  # s a finished goal stays in the status list, as actionlib's status_list_timeout
 

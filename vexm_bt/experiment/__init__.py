@@ -29,6 +29,7 @@ from vexm_bt.experiment.results import aggregate, append_result, read_results
 
 TASKS = tuple(TREES)  # each task's objects and sources are its tree's parameter choices (task_choices)
 CHECKS = ("vision", "oracle")
+WORLDS = ("sim", "sim-robot")  # the sim world, or the robot world on the lab in-process (vexm_bt.serve.loopback)
 
 
 @functools.cache
@@ -54,6 +55,7 @@ class ExperimentConfig:
     faults: dict[str, float]  # kind -> share of the episodes it hits (once each)
     checks: str = "vision"
     search: str = "scan"
+    world: str = "sim"
 
     def __post_init__(self):
         if self.task not in TASKS:
@@ -65,10 +67,17 @@ class ExperimentConfig:
             raise VexmError(f"--seeds {lo}:{hi}: expected A:B, integers with 0 <= A < B", fix="e.g. --seeds 0:50")
         if self.checks not in CHECKS or self.search not in SEARCHES:
             raise VexmError(f"--checks {self.checks} / --search {self.search}", fix=f"use {'|'.join(CHECKS)} and {'|'.join(SEARCHES)}")
+        if self.world not in WORLDS:
+            raise VexmError(f"unknown world {self.world!r}", fix=f"use --world {' or '.join(WORLDS)}")
+        if self.world == "sim-robot" and self.search != "scan":
+            raise VexmError("the robot world searches with the scan only", fix="drop --search policy, or use --world sim")
 
     def to_json(self) -> dict[str, Any]:
-        return {"version": VERSION, "task": self.task, "episodes": self.episodes, "seeds": f"{self.seeds[0]}:{self.seeds[1]}",
-                "faults": spec_text(self.faults), "checks": self.checks, "search": self.search}
+        out = {"version": VERSION, "task": self.task, "episodes": self.episodes, "seeds": f"{self.seeds[0]}:{self.seeds[1]}",
+               "faults": spec_text(self.faults), "checks": self.checks, "search": self.search}
+        if self.world != "sim":  # the sim world's folders keep the configuration (and fingerprint) they were written with
+            out["world"] = self.world
+        return out
 
     def fingerprint(self) -> str:
         return hashlib.sha256(json.dumps(self.to_json(), sort_keys=True).encode()).hexdigest()[:16]

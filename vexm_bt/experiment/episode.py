@@ -19,9 +19,10 @@ TREES = {"bring": ROOT / "trees" / "bring_object.yaml", "putaway": ROOT / "trees
 
 
 def run_config(config: dict[str, Any], episode: dict[str, Any], folder: str | Path) -> RunConfig:
-    """The run of an episode: ``vexm run TREE --world sim --rate 0`` with its armed kinds at 1 (the world checks the spec)."""
+    """The run of an episode: ``vexm run TREE --world sim --rate 0`` (or ``sim-robot``) with its armed kinds at 1 (the
+    world checks the spec)."""
     return RunConfig(tree=str(TREES[config["task"]]), param=(f"object={episode['object']}", f"source={episode['source']}"),
-                     world="sim", seed=episode["seed"], rate=0.0, log=str(folder), faults=",".join(f"{k}:1" for k in episode["faults"]),
+                     world=config.get("world", "sim"), seed=episode["seed"], rate=0.0, log=str(folder), faults=",".join(f"{k}:1" for k in episode["faults"]),
                      checks=config.get("checks") or None, search=config.get("search") or None)
 
 

@@ -56,7 +56,8 @@ class OnceInjector(FaultInjector):
 
 
 def arm(world, kinds: Sequence[str]) -> None:
-    """Replace the sim world's per-action fault draws with the episode's armed kinds."""
+    """Replace the fault draws of ``world`` (the sim world's per action, or the in-process robot's device-level
+    faults: vexm_bt.serve.faults.ServedFaults) with the episode's armed kinds."""
     if not hasattr(world, "injector"):
-        raise TypeError(f"{type(world).__name__} has no fault injector to arm")  # the experiment runs the sim world only
+        raise TypeError(f"{type(world).__name__} has no fault injector to arm")  # the experiment runs simulated labs only
     world.injector = OnceInjector(kinds)

@@ -10,6 +10,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -28,6 +29,19 @@ BACK_OUT = 0.15  # m a drive whose wheels stalled moves straight out of the tigh
 BACK_OUTS = 2  # times one drive may do so
 
 
+class WallClock:
+    """A robot's time is the wall's: while a skill waits, the world moves on by itself."""
+
+    now = staticmethod(time.monotonic)
+    inline_work = False  # a look's work runs in a thread of its own while the devices move (drivers.goals.WorkerGoal)
+
+    def idle(self) -> None:
+        """Nothing to do: time passes anyway."""
+
+
+WALL = WallClock()
+
+
 @dataclasses.dataclass
 class Devices:
     """The robot's devices by role (the camera is optional: oracle checks need none)."""
@@ -36,6 +50,7 @@ class Devices:
     arm: Arm
     head: PanTilt
     camera: Camera | None = None
+    clock: Any = WALL  # the time the devices run on (WallClock; a lockstep lab's own)
 
 
 class Localizer:
@@ -64,15 +79,19 @@ class Localizer:
 
 
 class Wait(GoalHandle):
-    """Let time pass (things settle after the hand opens)."""
+    """Let time pass (things settle after the hand opens) on the devices' clock: the wall's on a robot; on a
+    lab stepped in lockstep (vexm_bt.serve.loopback) each poll moves it on, since nothing else would."""
 
-    def __init__(self, seconds: float, name: str = "wait"):
+    def __init__(self, seconds: float, name: str = "wait", clock=WALL):
         super().__init__(name)
-        self.until = time.monotonic() + seconds
+        self.clock = clock
+        self.until = clock.now() + seconds
 
     def _poll(self) -> None:
-        if time.monotonic() >= self.until:
+        if self.clock.now() >= self.until:
             self.succeed()
+        else:
+            self.clock.idle()
 
 
 class DriveGoal(GoalHandle):

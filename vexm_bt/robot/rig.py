@@ -15,7 +15,7 @@ from typing import Any
 from vexm_bt.drivers.base import Device
 from vexm_bt.errors import DriverError, VexmError
 from vexm_bt.robot.lab_map import LabMap, load_map
-from vexm_bt.robot.motion import Devices, Localizer
+from vexm_bt.robot.motion import WALL, Devices, Localizer
 from vexm_bt.robot.truth import TruthConfig, TruthFeed, TruthTopic
 
 NEEDED = ("base", "arm", "pan_tilt")
@@ -55,13 +55,13 @@ class RobotRig:
     """Devices by role, the localizer over the base, the map, the truth feed (None where there is none)."""
 
     def __init__(self, devices: dict[str, Device], lab_map: LabMap, truth: TruthFeed | None = None,
-                 backends: dict[str, Backend] | None = None, odometry: str = "world", source: str = ""):
+                 backends: dict[str, Backend] | None = None, odometry: str = "world", source: str = "", clock=None):
         missing = [r for r in NEEDED if r not in devices]
         if missing:
             raise VexmError(f"the robot has no {missing[0]}", source=source or None,
                             fix=f"name a device for each of {', '.join(NEEDED)} in the robot file")
         self.by_role = devices
-        self.devices = Devices(devices["base"], devices["arm"], devices["pan_tilt"], devices.get("camera"))
+        self.devices = Devices(devices["base"], devices["arm"], devices["pan_tilt"], devices.get("camera"), clock or WALL)
         self.map = lab_map
         self.truth = truth
         self.backends = backends or {r: Backend(r, type(d).__name__, f"{type(d).__module__}:{type(d).__name__}", "")

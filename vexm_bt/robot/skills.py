@@ -52,6 +52,9 @@ SIGNATURES: dict[str, tuple[str, ...]] = {
 
 GRIP_CLEARANCE = 0.003  # m above the arm's workspace floor
 SETTLE_S = 0.6  # s for a released thing to come to rest
+MISS_SAME = 0.05  # m across within which a top grasp aims where an earlier one closed on nothing
+MISS_LOWER = 0.04  # m lower each such grasp goes
+MISS_ABOVE_BOTTOM = 0.02  # m above the item's bottom the fingers still close
 LID_OPEN = math.radians(110)
 DOOR_OPEN = math.radians(90)
 SPOT_CLEARANCE = 0.12  # m between a spot and another item's centre
@@ -68,6 +71,7 @@ class Memory:
     tcp: np.ndarray | None = None  # the last point the hand was sent to (world)
     grip_yaw: float | None = None  # joint 1's angle (base frame) when the hand closed on what it holds
     grip_front: bool = False  # taken from the front (a hand pointing down later may tilt it)
+    missed: dict[str, list[np.ndarray]] = dataclasses.field(default_factory=dict)  # top grasps that closed on nothing
 
 
 class Robot:
@@ -128,7 +132,7 @@ class Robot:
         return lambda: self.dev.arm.set_hand(closed)
 
     def wait(self, seconds: float, name: str = "settle") -> Phase:
-        return lambda: Wait(seconds, name)
+        return lambda: Wait(seconds, name, self.dev.clock)
 
     def drive(self, pose_fn: Callable[[], tuple[float, float, float] | str | None], name: str = "drive") -> Phase:
         def phase():
@@ -377,7 +381,16 @@ def _raise_arm(r: Robot, a: dict) -> list[Phase]:
         if h is None:
             return "raise-arm: no pose for the person's hand"
         return h - 0.08 * r.towards(h)
-    return [r.look_at(hand), r.reach(target, FRONT_PITCHES, clamp=True, name="raise arm")]
+
+    def closer():
+        # the approach stood off from where the person was seen, and a person read 25 cm off left their hand beyond
+        # the arm's reach: the clamped reach stopped short of it, ten times over. Step closer as a grasp does.
+        t = target()
+        if isinstance(t, str) or r.reachable(t, FRONT_PITCHES):
+            return None
+        pose = r.pose_to_reach(t, FRONT_PITCHES)
+        return r.go_to(pose, "step closer to the hand") if pose is not None else None
+    return [r.look_at(hand), closer, r.reach(target, FRONT_PITCHES, clamp=True, name="raise arm")]
 
 
 def _lower_arm(r: Robot, a: dict) -> list[Phase]:
@@ -404,6 +417,8 @@ def _pick(r: Robot, item: str, where: str) -> list[Phase]:
         grip = r.grasp_point(item, front)
         if isinstance(grip, str):
             return grip
+        if not front:
+            grip = _below_misses(r, item, grip)
         state["grip"] = grip
         ext = r.item_extent(item)
         state["hold"] = float(grip[2] - ext[1]) if not isinstance(ext, str) else 0.04
@@ -445,6 +460,10 @@ def _pick(r: Robot, item: str, where: str) -> list[Phase]:
         return grip - 0.1 * r.towards(grip) if front else grip + np.array([0, 0, 0.1])
 
     def took():
+        if not front and r.dev.arm.state().holds_nothing:  # the fingers met nothing where the item was read
+            r.memory.missed.setdefault(item, []).append(np.array(state["grip"], dtype=float))
+        else:
+            r.memory.missed.pop(item, None)
         r.memory.held, r.memory.hold_height = item, state["hold"]
         r.memory.grip_yaw = body.arm_yaw(body.to_base(r.pose(), state["grip"]))
         r.memory.grip_front = front
@@ -456,6 +475,20 @@ def _pick(r: Robot, item: str, where: str) -> list[Phase]:
     return [r.do(check), adjust, r.hand(False), r.reach(pre, pitches, clamp=True, name="pre-grasp"),
             r.reach(lambda: state["grip"], pitches, name=f"reach {item}"), r.hand(True), r.do(took),
             r.reach(lifted, (*pitches, *TOP_PITCHES), clamp=True, name="lift"), _retract(r), r.stow(), step_back]
+
+
+def _below_misses(r: Robot, item: str, grip: np.ndarray) -> np.ndarray:
+    """A top grasp aimed where earlier ones at the item closed on nothing goes MISS_LOWER lower for each (never below
+    the lowest grip or the item's bottom): the top of a thing seen from above reads high (a spray bottle standing
+    on the floor read 4 cm tall, and its grasp, aimed 8 cm above it, closed on air ten times on the same reading)."""
+    misses = [m for m in r.memory.missed.get(item, ()) if math.hypot(*(m[:2] - grip[:2])) <= MISS_SAME]
+    if not misses:
+        return grip
+    ext = r.item_extent(item)
+    bottom = ext[1] if not isinstance(ext, str) else 0.0
+    lowest = max(r.lowest_grip(), bottom + MISS_ABOVE_BOTTOM)
+    z = min(float(grip[2]), min(float(m[2]) for m in misses) - MISS_LOWER)
+    return np.array([grip[0], grip[1], max(z, lowest)])
 
 
 def _retract(r: Robot) -> Phase:

@@ -25,6 +25,9 @@ from vexm_bt.errors import VexmError
 FAULT_FIELDS = ("faults_injected", "faults_detected", "faults_recovered", "faults_without_effect", "false_alarms", "faults")
 
 
+LOOPBACK = "sim-robot"  # the world: this robot world on the simulated lab in-process (vexm_bt.serve.loopback)
+
+
 class Terminated(KeyboardInterrupt):
     """SIGTERM or SIGHUP: unwinds like Ctrl-C, so every running goal is cancelled and every device stopped."""
 
@@ -55,10 +58,10 @@ def _known(session):
 
 
 def _refuse_options(config) -> str:
-    if config.world == "sim":
-        raise VexmError("--robot and --world sim exclude each other", fix="drop --world sim to run on the robot")
-    if config.faults:
-        raise VexmError("--faults applies to the symbolic and sim worlds", fix="a robot's faults are its own (vexm sim serve --faults)")
+    if config.robot and config.world in ("sim", LOOPBACK):
+        raise VexmError(f"--robot and --world {config.world} exclude each other", fix=f"drop --world {config.world} to run on the robot")
+    if config.faults and config.robot:
+        raise VexmError("--faults applies to the simulated worlds", fix="a robot's faults are its own (vexm sim serve --faults)")
     if config.policy or config.search == "policy":
         raise VexmError("the learned search is not available on the robot yet", fix="drop --policy / --search policy (the scan runs)")
     checks = config.checks or "oracle"
@@ -67,8 +70,17 @@ def _refuse_options(config) -> str:
     return checks
 
 
-def run_on_robot(config, *, view: str = "none", start_fields: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Run ``config.tree`` on ``config.robot``; the summary, also written to the run folder."""
+def _loopback_lab(config):
+    """The simulated lab in-process, arranged as the tree's problem says (as --world sim arranges it)."""
+    from vexm_bt.run.task import load_for_run
+    from vexm_bt.serve.loopback import LoopbackLab
+
+    return LoopbackLab(config.seed, config.faults or "", set(load_for_run(config).session.initial_state))
+
+
+def run_on_robot(config, *, view: str = "none", start_fields: dict[str, Any] | None = None, world_hook=None) -> dict[str, Any]:
+    """Run ``config.tree`` on ``config.robot``, or on the simulated lab's robot in-process (``--world sim-robot``);
+    the summary, also written to the run folder."""
     from vexm_bt.executive import Executive
     from vexm_bt.robot.faults import FaultFeed
     from vexm_bt.robot.rig import RobotRig
@@ -80,18 +92,28 @@ def run_on_robot(config, *, view: str = "none", start_fields: dict[str, Any] | N
     config.check_budgets()
     checks = _refuse_options(config)
     stem = Path(config.tree).stem if config.tree else Path(config.problem or "run").stem
-    folder = Path(config.log) if config.log else Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}-robot"
+    tail = "robot" if config.robot else f"{LOOPBACK}-s{config.seed}"
+    folder = Path(config.log) if config.log else Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}-{tail}"
     log = RunLog(folder)  # first: a run that cannot even connect still leaves its log and summary
-    rig = world = loaded = runtime = result = None
+    rig = world = loaded = runtime = result = lab = None
+    where = str(config.robot) if config.robot else LOOPBACK
     error: BaseException | None = None
     handlers = _install({signal.SIGTERM: _raise_terminated, signal.SIGHUP: _raise_terminated})
     try:
-        rig = RobotRig.from_file(config.robot)
-        log.event("robot", file=str(config.robot), devices=rig.backends_json(), map=rig.map.source, checks=checks)
+        if config.robot:
+            rig = RobotRig.from_file(config.robot)
+        else:
+            lab = _loopback_lab(config)
+            rig = lab.rig()
+        log.event("robot", file=where, devices=rig.backends_json(), map=rig.map.source, checks=checks)
         rig.connect(skip=("camera",) if checks == "oracle" else ())
         log.event("connected", devices=sorted(rig.backends))
         world = RobotWorld(rig, checks=checks, search=config.search or "scan", models_dir=config.models,
                            buffer=config.frames, fault_feed=FaultFeed.attach(rig.truth))
+        if lab is not None:
+            world.name = LOOPBACK
+            if world_hook is not None:
+                world_hook(lab.core.faults)  # an experiment arms its kinds on the injector of the lab's device-level faults
         # oracle: the initial state is what the backend says holds; vision: the problem file's (the stream sees one view)
         initial = (lambda session: world.initial_atoms(_known(session))) if checks == "oracle" else None
         loaded = load_for_run(config, initial_state=initial)
@@ -113,13 +135,15 @@ def run_on_robot(config, *, view: str = "none", start_fields: dict[str, Any] | N
         try:
             if rig is not None:
                 rig.close()
+            if lab is not None:
+                lab.close()
         finally:
             _install(previous)
             _install(handlers)
     stopped = {"devices_stopped": rig is not None, "stop_problems": list(rig.stop_problems) if rig is not None else []}
     if result is not None:
         summary = summarise(result, runtime, loaded, config, folder)
-        summary.update(robot=str(config.robot), checks_from=checks, devices=rig.backends_json(), **stopped)
+        summary.update(robot=where, checks_from=checks, devices=rig.backends_json(), **stopped)
         if result.reason:
             summary["reason"] = result.reason
         if not world.faults_scored:
@@ -132,7 +156,7 @@ def run_on_robot(config, *, view: str = "none", start_fields: dict[str, Any] | N
         summary = {"success": False, "status": "interrupted" if interrupted else "error", "reason": reason,
                    "actions_executed": 0, "checks": 0, "failures_detected": 0, "searches": 0, "replans": 0, "ticks": 0,
                    "wall_s": 0.0, **dict.fromkeys(FAULT_FIELDS), "faults_scored": False, "tree": str(config.tree or config.problem),
-                   "params": {}, "world": "robot", "seed": config.seed, "log": str(folder), "robot": str(config.robot),
+                   "params": {}, "world": "robot" if config.robot else LOOPBACK, "seed": config.seed, "log": str(folder), "robot": where,
                    "checks_from": checks, "devices": rig.backends_json() if rig is not None else {}, **stopped}
     log.write_summary(summary)
     log.close()

@@ -74,7 +74,8 @@ def run_task(config, *, view: str = "none", world_hook: Callable[[Any], None] | 
 
     ``view``: "live" (the rich view on stdout), "plain" (one line per event on stdout) or "none".
     ``world_hook(world)`` runs after the world is built, before anything acts (an experiment arms
-    its faults there); ``start_fields`` go into the ``run_start`` event.
+    its faults there; in ``sim-robot`` it is handed the lab's device-level faults, which hold the
+    injector); ``start_fields`` go into the ``run_start`` event.
     """
     from vexm_bt.executive import Executive
     from vexm_bt.runlog import RunLog
@@ -82,12 +83,12 @@ def run_task(config, *, view: str = "none", world_hook: Callable[[Any], None] | 
 
     if view not in VIEWS:
         raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
-    if config.robot:
-        if world_hook is not None:
+    if config.robot or config.world == "sim-robot":
+        if world_hook is not None and config.robot:
             raise VexmError("a robot run takes no world hook (faults are armed in simulated worlds only)", fix="run it in --world sim")
         from vexm_bt.run.robot import run_on_robot
 
-        return run_on_robot(config, view=view, start_fields=start_fields)
+        return run_on_robot(config, view=view, start_fields=start_fields, world_hook=world_hook)
     config.check_budgets()
     loaded = load_for_run(config)
     world = make_world(config, loaded)

@@ -29,7 +29,7 @@ import numpy as np
 
 from vexm_bt.atoms import Atom
 from vexm_bt.drivers.goals import GoalStatus
-from vexm_bt.emulate.rosbridge_server import ABORTED, PREEMPTED, SUCCEEDED
+from vexm_bt.emulate.actionlib import ABORTED, PREEMPTED, SUCCEEDED
 from vexm_bt.sim import robot as rb
 from vexm_bt.sim.actions import _link_frame
 from vexm_bt.sim.drivers import FRONT_PITCHES, TOP_PITCHES, to_jaco

@@ -31,20 +31,14 @@ from vexm_bt.emulate.p2os import P2OSEmulator
 from vexm_bt.emulate.ptu46 import PTU46Emulator
 from vexm_bt.emulate.rosbridge_server import KinovaRosbridgeEmulator
 from vexm_bt.errors import VexmError
-from vexm_bt.serve.arm import ArmBridge
-from vexm_bt.serve.base import BaseBridge
 from vexm_bt.serve.camera import CameraTopics
-from vexm_bt.serve.faults import ServedFaults
-from vexm_bt.serve.head import HeadBridge
+from vexm_bt.serve.core import LabCore
 from vexm_bt.serve.truth import TOPIC as TRUTH_TOPIC
-from vexm_bt.serve.truth import ServedTruth, TruthPublisher
-from vexm_bt.serve.view import View
+from vexm_bt.serve.truth import TruthPublisher
 from vexm_bt.sim.lab_map_export import write_lab_map
-from vexm_bt.sim.scene import TIME_STEP
 
 ROBOT_NAME = "j2n6s300"
 MAX_LAG = 0.5  # s the loop may fall behind wall time before it gives up catching up
-SETTLE_BURST = 14  # physics steps run at once while items settle (the scene wants 12 quiet ones in a burst)
 
 
 @dataclasses.dataclass
@@ -66,32 +60,22 @@ def map_path(robot_file: Path) -> Path:
 
 
 class LabServer:
-    """The served lab: the scene, the bridges, the emulators and the main loop."""
+    """The served lab: the core (scene, bridges, faults, truth), the emulators and the main loop."""
 
     def __init__(self, opts: ServeOptions):
-        from vexm_bt.worlds.sim import SimConfig, SimWorld
-
         self.opts = opts
-        self.world = SimWorld(SimConfig(seed=opts.seed, checks="oracle", search="scan"), opts.init_atoms)
-        self.scene, lab = self.world.scene, self.world.lab
-        self.view = View(self.scene, self.world.rig.camera.model, opts.camera_hz)
-        self.truth = ServedTruth(self.scene, self.view)
         self.ros = KinovaRosbridgeEmulator(ROBOT_NAME, host=opts.host, port=opts.port, record=False)
-        self.faults = ServedFaults(opts.faults, opts.seed, lab, self.truth,
-                                   lambda topic, msg: self.ros.publish_nowait(topic, msg, latest_only=False))
-        self.base = BaseBridge(lab, self.faults)
-        self.head = HeadBridge(self.scene)
-        self.arm = ArmBridge(lab, self.faults)
+        self.core = core = LabCore(opts.seed, opts.faults, lambda topic, msg: self.ros.publish_nowait(topic, msg, latest_only=False),
+                                   opts.init_atoms, opts.camera_hz)
+        self.world, self.scene, self.view, self.truth = core.world, core.scene, core.view, core.truth
+        self.faults, self.base, self.head, self.arm = core.faults, core.base, core.head, core.arm
         self.ros.backend = self.arm
         self.camera = CameraTopics(self.view, self.ros, np.random.default_rng(opts.seed + 2), opts.camera_hz)
-        self.truth_topic = TruthPublisher(self.truth, self.ros, opts.truth_hz,
-                                          faults=lambda: self.faults.status(motion_pending=self.base.in_motion))
+        self.truth_topic = TruthPublisher(self.truth, self.ros, opts.truth_hz, faults=core.fault_status)
         self.p2os = P2OSEmulator(name="sim-p3dx", backend=self.base, watchdog=2.0)
         pan, tilt = self.head.start()
         self.ptu = PTU46Emulator(backend=self.head, pan=pan, tilt=tilt)
-        self.steps = 0
         self.lagged = 0.0
-        self._physics = 0.0  # s of physics owed to settling items
 
     # ------------------------------------------------------------ life cycle
 
@@ -110,7 +94,7 @@ class LabServer:
         for device in (self.p2os, self.ptu):
             device.close()
         self.ros.close()
-        self.world.close()
+        self.core.close()
 
     def write_files(self) -> None:
         path = Path(self.opts.robot_file)
@@ -140,36 +124,12 @@ class LabServer:
 
     # ------------------------------------------------------------ the loop
 
+    @property
+    def steps(self) -> int:
+        return self.core.steps
+
     def step(self, dt: float) -> None:
-        """One fixed step: commands into the scene, the scene forward, state out."""
-        self.head.step(dt)
-        self.base.step(dt)
-        self.arm.step(dt)
-        self._advance(dt)
-        self.faults.step(dt)
-        self.base.publish()
-        self.arm.publish()
-        self.steps += 1
-
-    def _advance(self, dt: float) -> None:
-        """Scene.advance, with physics in bursts of at least :data:`SETTLE_BURST` steps.
-
-        The scene tells a falling item has come to rest by a run of quiet physics steps within
-        one burst; the small steps of a real-time loop would never make one up.
-        """
-        scene = self.scene
-        start = scene.time
-        for tick in scene.tickers:
-            tick(dt)
-        if scene.unsettled:
-            self._physics += dt
-            steps = int(self._physics / TIME_STEP + 1e-6)
-            if steps >= SETTLE_BURST:
-                scene.settle(steps)
-                self._physics -= steps * TIME_STEP
-        else:
-            self._physics = 0.0
-        scene.time = start + dt
+        self.core.step(dt)
 
     def run(self, stop: threading.Event) -> None:
         """Advance the scene in real time until ``stop`` is set."""

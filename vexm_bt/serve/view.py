@@ -13,8 +13,9 @@ from vexm_bt.sim.render import CameraModel, RenderResult, render
 
 
 class View:
-    def __init__(self, scene, model: CameraModel, hz: float = 5.0):
+    def __init__(self, scene, model: CameraModel, hz: float = 5.0, now=time.monotonic):
         self.scene, self.model, self.period = scene, model, 1.0 / hz
+        self.now = now  # the rate's clock: wall time when served, sim time in lockstep (vexm_bt.serve.loopback)
         self.shot: RenderResult | None = None
         self.version = -1
         self.rendered_at = -1e9
@@ -22,7 +23,7 @@ class View:
 
     def current(self, fresh: bool = False) -> RenderResult:
         """The latest render; a new one if the scene moved since and it is due (or ``fresh``)."""
-        now = time.monotonic()
+        now = self.now()
         stale = self.shot is None or self.version != self.scene.version
         if stale and (fresh or self.shot is None or now - self.rendered_at >= self.period):
             eye, fwd, up = self.scene.robot.camera_pose()

@@ -149,6 +149,8 @@ class RobotWorld(World):
 
     def _sighted(self, target: str) -> tuple[float, dict[Atom, float]]:
         p = self._seen(target)
+        if p >= 0.5 and target in ("person", "hand") and self.vision is not None:
+            self.poses.see_person()  # the search found them: the approach that follows goes where they are now
         return p, (self._perceive_about([target]) if p >= 0.5 else {})
 
     # ------------------------------------------------------------ looking
@@ -161,7 +163,7 @@ class RobotWorld(World):
                     return fn(*args)
                 finally:
                     self.vision.rig.stop = None
-        return WorkerGoal(name, work)
+        return WorkerGoal(name, work, inline=self.rig.devices.clock.inline_work)
 
     def look(self, atoms: Sequence[Atom], expected: Sequence[bool]) -> GoalHandle | None:
         if self.vision is None:
