@@ -162,3 +162,11 @@ def test_faults_drawn_at_the_devices_are_detected_and_recovered(kind, tree, obj,
     assert code == 0 and summary["success"], summary.get("reason")
     assert summary["faults_injected"] >= 1 and {f["kind"] for f in summary["faults"]} == {kind}
     assert summary["faults_detected"] == summary["faults_recovered"] == summary["faults_injected"]
+
+
+def test_the_learned_search_is_refused_in_the_robot_world_with_one_line(capsys):
+    code = cli.main(["run", str(ROOT / "trees" / "bring_object.yaml"), "--param", "object=cup", "--world", "sim-robot",
+                     "--search", "policy"])
+    _, err = capsys.readouterr()
+    assert code == 2 and "not available in the robot world" in err and "--world sim" in err
+    assert len(err.strip().splitlines()) == 1

@@ -63,7 +63,9 @@ def _refuse_options(config) -> str:
     if config.faults and config.robot:
         raise VexmError("--faults applies to the simulated worlds", fix="a robot's faults are its own (vexm sim serve --faults)")
     if config.policy or config.search == "policy":
-        raise VexmError("the learned search is not available on the robot yet", fix="drop --policy / --search policy (the scan runs)")
+        where = "on the robot" if config.robot else "in the robot world"
+        raise VexmError(f"the learned search is not available {where} yet", fix="drop --policy / --search policy (the scan runs), "
+                        "or run in --world sim")
     checks = config.checks or "oracle"
     if checks == "oracle" and (config.buffer is not None or config.models):
         raise VexmError("--buffer and --models apply to --checks vision only", fix="drop them, or check with vision")
