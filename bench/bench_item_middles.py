@@ -36,9 +36,8 @@ def top_grasp_z(bottom: float, middle_z: float) -> float:
 
 
 def support_below(checks, point) -> float:
-    zs = [sup.z for sups, _ in checks.map.landmarks.values() for sup in sups
-          if sup.rect.contains(float(point[0]), float(point[1]), 0.02) and sup.z <= point[2] + 0.01]
-    return max(zs) if zs else 0.0
+    z0 = checks.map.support_height(point)
+    return 0.0 if z0 is None else z0
 
 
 def put_on_floor(scene, lab, item: str, rng) -> bool:

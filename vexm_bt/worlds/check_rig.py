@@ -69,6 +69,13 @@ class CheckMap:
     def insides(self) -> list:
         return [inner for _, inner in self.landmarks.values() if inner is not None]
 
+    def support_height(self, point) -> float | None:
+        """The top of the highest mapped support under a world point (within 2 cm of it across, at most 1 cm above
+        it), or None where none is."""
+        under = [sup.z for supports, _ in self.landmarks.values() for sup in supports
+                 if sup.rect.contains(float(point[0]), float(point[1]), 0.02) and sup.z <= point[2] + 0.01]
+        return max(under) if under else None
+
     @classmethod
     def of_layout(cls, layout) -> CheckMap:
         """The simulator's layout, exactly."""

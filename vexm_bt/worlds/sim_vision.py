@@ -204,12 +204,10 @@ class VisionChecks:
         fewer than OFF_SUPPORT_SHARE of them rise above it. Seen from 0.83 m, half a cup's points were the table
         round its foot; placed by them (behind their median, as a standing thing) it lay 6 cm beyond its middle, and
         the grasp closed on nothing ten times."""
-        world = self.rig.to_world(np.median(points, axis=0))
-        under = [sup.z for supports, _ in self.map.landmarks.values() for sup in supports
-                 if sup.rect.contains(float(world[0]), float(world[1]), 0.02) and sup.z <= world[2] + 0.01]
-        if not under:
+        z0 = self.map.support_height(self.rig.to_world(np.median(points, axis=0)))
+        if z0 is None:
             return points
-        above = points[points[:, 2] > max(under) + SUPPORT_BAND]
+        above = points[points[:, 2] > z0 + SUPPORT_BAND]
         return above if len(above) >= OFF_SUPPORT_SHARE * len(points) else points
 
     def _middle_height(self, box, camera: CameraPose, middle: np.ndarray) -> np.ndarray:
@@ -222,11 +220,9 @@ class VisionChecks:
         STEEPEST_TOP_RAY: seen from above (things on the floor), a pixel of slack in the box or a centimetre of
         depth misjudged moves the top by a centimetre or more (a hammer on the floor read 15 cm tall)."""
         world = self.rig.to_world(middle)
-        under = [sup.z for supports, _ in self.map.landmarks.values() for sup in supports
-                 if sup.rect.contains(float(world[0]), float(world[1]), 0.02) and sup.z <= world[2] + 0.01]
-        if not under:
+        z0 = self.map.support_height(world)
+        if z0 is None:
             return world
-        z0 = max(under)
         top = camera.back_project(np.array([0.5 * (box[0] + box[2])]), np.array([box[1]]), np.array([1.0]))[0] - camera.eye
         slope = -float(top[2]) / max(float(np.hypot(*top[:2])), 1e-6)
         if slope > STEEPEST_TOP_RAY:
