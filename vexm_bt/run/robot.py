@@ -73,11 +73,13 @@ def _refuse_options(config) -> str:
 
 
 def _loopback_lab(config):
-    """The simulated lab in-process, arranged as the tree's problem says (as --world sim arranges it)."""
+    """The simulated lab in-process, arranged as the tree's problem says (as --world sim arranges it), and the tree
+    loaded so (what a run with vision checks starts from)."""
     from vexm_bt.run.task import load_for_run
     from vexm_bt.serve.loopback import LoopbackLab
 
-    return LoopbackLab(config.seed, config.faults or "", set(load_for_run(config).session.initial_state))
+    loaded = load_for_run(config)
+    return LoopbackLab(config.seed, config.faults or "", set(loaded.session.initial_state)), loaded
 
 
 def run_on_robot(config, *, view: str = "none", start_fields: dict[str, Any] | None = None, world_hook=None) -> dict[str, Any]:
@@ -97,7 +99,7 @@ def run_on_robot(config, *, view: str = "none", start_fields: dict[str, Any] | N
     tail = "robot" if config.robot else f"{LOOPBACK}-s{config.seed}"
     folder = Path(config.log) if config.log else Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}-{tail}"
     log = RunLog(folder)  # first: a run that cannot even connect still leaves its log and summary
-    rig = world = loaded = runtime = result = lab = None
+    rig = world = loaded = runtime = result = lab = arranged = None
     where = str(config.robot) if config.robot else LOOPBACK
     error: BaseException | None = None
     handlers = _install({signal.SIGTERM: _raise_terminated, signal.SIGHUP: _raise_terminated})
@@ -105,7 +107,7 @@ def run_on_robot(config, *, view: str = "none", start_fields: dict[str, Any] | N
         if config.robot:
             rig = RobotRig.from_file(config.robot)
         else:
-            lab = _loopback_lab(config)
+            lab, arranged = _loopback_lab(config)
             rig = lab.rig()
         log.event("robot", file=where, devices=rig.backends_json(), map=rig.map.source, checks=checks)
         rig.connect(skip=("camera",) if checks == "oracle" else ())
@@ -117,8 +119,10 @@ def run_on_robot(config, *, view: str = "none", start_fields: dict[str, Any] | N
             if world_hook is not None:
                 world_hook(lab.core.faults)  # an experiment arms its kinds on the injector of the lab's device-level faults
         # oracle: the initial state is what the backend says holds; vision: the problem file's (the stream sees one view)
-        initial = (lambda session: world.initial_atoms(_known(session))) if checks == "oracle" else None
-        loaded = load_for_run(config, initial_state=initial)
+        if checks == "oracle":
+            loaded = load_for_run(config, initial_state=lambda session: world.initial_atoms(_known(session)))
+        else:  # the lab's tree, loaded once where it was arranged
+            loaded = arranged if lab is not None else load_for_run(config)
         world.record_to(folder)
         runtime = Runtime(loaded.session, world, log, Budgets(search_steps=config.search_steps, retries=config.retries))
         feed = world.fault_feed

@@ -314,17 +314,10 @@ class LoopbackTruth(TruthFeed):
     as ended), each message moves the lab on by a slice: the run waits on the backend, and time passes.
     """
 
-    def __init__(self, clock: Lockstep):
+    def __init__(self, clock: Lockstep, subscribers: dict[str, list]):
         self.clock = clock
-        self._publisher: TruthPublisher | None = None
-        self._subscribers: dict[str, list] = {}
-
-    def attach(self, core: LabCore) -> None:
-        self._publisher = TruthPublisher(core.truth, server=None, faults=core.fault_status)
-
-    def publish(self, topic: str, message: dict) -> None:
-        for callback in self._subscribers.get(topic, ()):
-            callback(message["data"])
+        self._publisher = TruthPublisher(clock.core.truth, server=None, faults=clock.core.fault_status)
+        self._subscribers = subscribers  # topic -> callbacks, which the lab's fault records are handed to
 
     def subscribe(self, topic: str, callback) -> bool:
         if topic != FAULT_TOPIC:
@@ -343,13 +336,17 @@ class LoopbackLab:
     """The core, its lockstep clock and its devices; :meth:`rig` makes the robot rig over them."""
 
     def __init__(self, seed: int, faults: str = "", init_atoms=None):
-        self.truth = truth = LoopbackTruth(None)  # its clock is set once the core exists
+        self._subscribers: dict[str, list] = {}
         # the records go to the run's log as its fault events: no copy on stderr, as vexm sim serve's own output
-        self.core = LabCore(seed, faults, truth.publish, init_atoms, lockstep=True, fault_stream=io.StringIO())
-        self.clock = truth.clock = Lockstep(self.core)
-        truth.attach(self.core)
+        self.core = LabCore(seed, faults, self._publish, init_atoms, lockstep=True, fault_stream=io.StringIO())
+        self.clock = Lockstep(self.core)
+        self.truth = LoopbackTruth(self.clock, self._subscribers)
         self.seed = seed
         self._dir = Path(tempfile.mkdtemp(prefix="vexm-loopback-"))
+
+    def _publish(self, topic: str, message: dict) -> None:
+        for callback in self._subscribers.get(topic, ()):
+            callback(message["data"])
 
     def rig(self):
         from vexm_bt.robot.lab_map import load_map
