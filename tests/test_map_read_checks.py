@@ -499,3 +499,53 @@ def test_the_item_let_go_still_where_the_fingers_opened_is_in_the_persons_hand(l
     finally:
         body.set_fingers(saved)
         arm.opened_at = saved_open
+
+
+def _ahead(lab, distance: float, bearing: float):
+    """A floor spot ``distance`` from the robot at ``bearing`` from its heading (the test perception's camera looks
+    along the base's x)."""
+    body = lab.scene.robot
+    return body.x + distance * math.cos(body.yaw + bearing), body.y + distance * math.sin(body.yaw + bearing)
+
+
+def _two_items(lab, cup_at, bottle_at, bottle_prob: float = 0.8):
+    p = _perception_with(lab, "cup", (*cup_at, 0.0))
+    p.objects.update(_perception_with(lab, "bottle", (*bottle_at, 0.0), prob=bottle_prob).objects)
+    return p
+
+
+def test_left_right_and_behind_are_read_from_where_the_two_things_lie(lab):
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
+    left, right = Atom("left", ("cup", "bottle")), Atom("right", ("cup", "bottle"))
+    side_by_side = _two_items(lab, _ahead(lab, 1.5, 0.35), _ahead(lab, 1.5, -0.35))
+    values = {left: 0.1, right: 0.9}  # the networks' reading, the wrong way round
+    checks._footprint_values([left, right], side_by_side, values)
+    assert values[left] >= 0.5 > values[right]
+    behind, in_front = Atom("behind", ("bottle", "cup")), Atom("behind", ("cup", "bottle"))
+    one_after_the_other = _two_items(lab, _ahead(lab, 1.2, 0.0), _ahead(lab, 2.2, 0.0))
+    values = {behind: 0.2, in_front: 0.6}
+    checks._footprint_values([behind, in_front], one_after_the_other, values)
+    assert values[behind] >= 0.5 > values[in_front]
+    unsure = _two_items(lab, _ahead(lab, 1.5, 0.35), _ahead(lab, 1.5, -0.35), bottle_prob=0.2)
+    values = {left: 0.1, right: 0.9}
+    checks._footprint_values([left, right], unsure, values)
+    assert values == {left: 0.1, right: 0.9}  # a detection this unsure says nothing of where it lies: the networks' stand
+
+
+def test_closeness_to_an_item_is_raised_where_it_lies_within_reach_and_never_lowered(lab):
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
+    close = Atom("closeto", ("robot", "cup"))
+    values = {close: 0.2}
+    checks._footprint_values([close], _perception_with(lab, "cup", (*_ahead(lab, 0.6, 0.2), 0.0)), values)
+    assert values[close] >= 0.5
+    values = {close: 0.7}  # far off by its points, which may be the surface behind an item nearer than the sensor reads
+    checks._footprint_values([close], _perception_with(lab, "cup", (*_ahead(lab, 2.0, 0.2), 0.0)), values)
+    assert values[close] == 0.7
+
+
+def test_a_view_is_read_with_the_robots_place_from_the_map_as_a_check_reads_it(lab):
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
+    at_door, at_shelf = Atom("closeto", ("robot", "door")), Atom("closeto", ("robot", "shelf"))
+    values = {at_door: 0.0, at_shelf: 0.9}  # the networks' reading
+    checks.read_one_view([at_door, at_shelf], _perception_with(lab, "cup", (*_ahead(lab, 1.5, 0.0), 0.0)), values)
+    assert values == {at_door: 1.0, at_shelf: 0.0}  # the robot starts at the door (the test above)

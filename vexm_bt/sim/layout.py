@@ -24,12 +24,12 @@ from vexm_bt.atoms import Atom
 from vexm_bt.errors import VexmError
 from vexm_bt.planning.vocabulary import LANDMARK_TYPES, lab
 from vexm_bt.robot.lab_map import panel_grid
+from vexm_bt.robot.spatial import behind, left_of, under, view_of
 from vexm_bt.sim import props
 from vexm_bt.sim.geometry import Rect, rect_overlap, wrap
 from vexm_bt.sim.props import PropSpec
 from vexm_bt.sim.robot import HALF_LENGTH, HALF_WIDTH
 from vexm_bt.sim.shapes import Part, parts_extent
-from vexm_bt.sim.spatial import behind, left_of, under, view_of
 
 DEFAULT_SCENE = Path(__file__).resolve().parents[2] / "scenes" / "lab.yaml"
 

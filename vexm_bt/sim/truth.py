@@ -13,7 +13,7 @@ Relations are computed from the 3-D state of the scene, with these readings (thr
 * ``left``, ``right``, ``behind`` from a point of view: by default the scene's fixed viewpoint
   (the doorway, looking in), so that they are the stable facts planning problems state;
   with ``viewpoint="camera"`` from the robot's head, as one image shows them (datasets).
-  ``under`` from footprints (see :mod:`vexm_bt.sim.spatial`).
+  ``under`` from footprints (see :mod:`vexm_bt.robot.spatial`).
 """
 
 from __future__ import annotations
@@ -26,11 +26,11 @@ import numpy as np
 from vexm_bt.atoms import Atom
 from vexm_bt.planning.vocabulary import lab
 from vexm_bt.robot.place import CLOSE, FACING, FACING_RANGE, FLOOR_REACH, HANDS_CLOSE  # the place checks' thresholds
+from vexm_bt.robot.spatial import behind, left_of, under, view_of
 from vexm_bt.sim import props
 from vexm_bt.sim.geometry import wrap
 from vexm_bt.sim.render import CameraModel, RenderResult, render
 from vexm_bt.sim.robot import PAN_MOUNT
-from vexm_bt.sim.spatial import behind, left_of, under, view_of
 
 ITEM_CLOSE = 0.3  # m, between the centres of two items
 REST_GAP = 0.03  # m, between an item's bottom and the surface it rests on

@@ -182,6 +182,9 @@ class ViewCheckRig:
     def odometry(self) -> tuple[float, float, float]:
         return self.pose
 
+    def to_world(self, point) -> np.ndarray:
+        return rb.to_world(self.pose, point)
+
 
 class HandRecord:
     """An arm driver that notes where the grasp point was (world frame) when the fingers were last told to close

@@ -31,7 +31,7 @@ import numpy as np
 from vexm_bt.atoms import Atom
 from vexm_bt.errors import VexmError
 from vexm_bt.planning.vocabulary import lab as vocabulary
-from vexm_bt.robot import place
+from vexm_bt.robot import place, spatial
 from vexm_bt.robot.map_reads import (
     INNER_MARGIN,
     MIN_POINTS,
@@ -42,8 +42,10 @@ from vexm_bt.robot.map_reads import (
     lying_inside,
     rests_on,
     share_in_box,
+    world_points,
 )
 from vexm_bt.robot.opening_read import open_probability
+from vexm_bt.robot.plane import Rect
 from vexm_bt.robot.xtion import XTION
 from vexm_bt.vision.geometry import CameraPose
 from vexm_bt.vision.grasp import at_hand
@@ -79,6 +81,9 @@ MAX_ITEM_HEIGHT = 0.4  # m: the tallest item the lab's skills handle (a grasp's 
 LET_GO_AT_HAND = 0.5  # m: fingers that opened this near where the person's hand was last seen let go at that hand (its
 # point is the depth at its box: a hand-over let go 0.3 m from it)
 LYING_P = 0.8  # what that depth says of the item let go lying there: something does, whatever the detector missed
+VIEW_RELATIONS = ("left", "right", "behind")  # read from where things lie as the camera sees them (_footprint_values)
+VIEW_SURE = 0.3  # p of a detection from which where it lies tells those
+FOOTPRINT_HALF = (0.02, 0.3)  # m: the least and most half width of a floor rectangle read from points
 CLEAR_SEEN = 0.8  # p(item) from which its points seen clear of a container say it is not in it
 
 
@@ -170,18 +175,10 @@ class VisionChecks:
         for name, obj in perception.objects.items():
             if name in LANDMARKS or name in ("robothand", "hand") or obj.prob < 0.5:
                 continue
-            camera = perception.pose
-            near = self._resting_too_near(obj, camera)
-            if near is None:
-                near = self._before_its_points(obj, camera)
-            if near is not None:  # its points are the surface behind it
-                self.seen[name] = self.centres[name] = near
-            elif obj.geometry.has_points:
-                points = self._off_the_support(obj.geometry.points)
-                self.seen[name] = rig.to_world(np.median(points, axis=0))
-                self.centres[name] = self._middle_height(obj.box, camera, _centre_behind(points, camera.eye))
-            else:
+            placed = self._place_of(obj, perception.pose)
+            if placed is None:
                 continue
+            self.seen[name], self.centres[name] = placed
             self.seen_p[name] = obj.prob
             if name == self.let_go:
                 self.let_go_seen = self.seen[name]
@@ -197,6 +194,90 @@ class VisionChecks:
             if point is not None and float(np.hypot(*(point - points[0])[:2])) <= HAND_REACH:
                 self.located["hand"] = rig.to_world(point)
         self.located_at = time.monotonic()
+
+    def _place_of(self, obj, camera: CameraPose) -> tuple[np.ndarray, np.ndarray] | None:
+        """Where a perceived item is (world points): where it was seen (its points' median) and its middle (where a
+        grasp aims); where its points are the surface behind it, both where its box puts it
+        (:meth:`_resting_too_near`, :meth:`_before_its_points`). None: nothing says where."""
+        near = self._resting_too_near(obj, camera)
+        if near is None:
+            near = self._before_its_points(obj, camera)
+        if near is not None:
+            return near, near
+        if not obj.geometry.has_points:
+            return None
+        points = self._off_the_support(obj.geometry.points)
+        return self.rig.to_world(np.median(points, axis=0)), self._middle_height(obj.box, camera, _centre_behind(points, camera.eye))
+
+    def _footprint(self, name: str, perception) -> tuple[Rect, float] | None:
+        """The floor rectangle a thing in view covers, and how sure that is: a fixed landmark's from the map (sure);
+        anything else's (an item, the person) round its middle (:meth:`_place_of`), as wide as its points reach across
+        the line of sight (its box, where it has none) and as deep, with its detection probability; None where
+        nothing says, or the detection is below VIEW_SURE."""
+        if name in self.footprints:
+            return self.footprints[name], 1.0
+        obj = perception.objects.get(name)
+        if obj is None or obj.prob < VIEW_SURE:
+            return None
+        camera = perception.pose
+        placed = self._place_of(obj, camera)
+        if placed is None:
+            return None
+        middle = placed[1]
+        eye = self.rig.to_world(camera.eye)
+        bearing = math.atan2(middle[1] - eye[1], middle[0] - eye[0])
+        if obj.geometry.has_points:
+            across = world_points(obj.geometry.points, self.rig.odometry())[:, :2] @ np.array([-math.sin(bearing), math.cos(bearing)])
+            half = 0.5 * float(np.percentile(across, 98) - np.percentile(across, 2))
+        else:
+            half = 0.5 * (obj.box[2] - obj.box[0]) / camera.fx * float(np.hypot(*(middle - eye)[:2]))
+        half = float(np.clip(half, *FOOTPRINT_HALF))
+        return Rect(float(middle[0]), float(middle[1]), half, half, bearing), float(obj.prob)
+
+    def _footprint_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
+        """Left, Right and Behind as the camera sees them (:mod:`vexm_bt.robot.spatial`, the truth's own reading), from
+        the head's heading and the two things' floor rectangles (:meth:`_footprint`), where both are known; and
+        CloseTo(robot, item) by the truth's rule on the item's rectangle, raised only (the mapped landmarks' are the
+        robot's place, :meth:`_place_values`; the person's, :meth:`_person_values`). p = c + (1 - c) / 2 where the
+        geometry says the relation holds, (1 - c) / 2 where it does not, c the lesser of the two things' sureness: a
+        detection that is not there says nothing either way. The networks read Left, Right and Behind weighed by the pair's
+        co-occurrence prior, low for most pairs, and read true under half the atoms that hold (Left 87.3%, Right
+        87.6%, Behind 89.5% of 2,732 atoms each); the map and the points say it directly."""
+        wanted = [a for a in atoms if len(a.args) == 2 and (a.predicate in VIEW_RELATIONS or self._robot_near_item(a))]
+        if perception is None or not wanted:
+            return
+        camera = perception.pose
+        eye = self.rig.to_world(camera.eye)
+        pose = self.rig.odometry()
+        heading = pose[2] + camera.heading()
+        known: dict[str, tuple[Rect, float] | None] = {"robot": None}
+        for atom in wanted:
+            a, b = atom.args
+            for name in (a, b):
+                if name not in known:
+                    known[name] = self._footprint(name, perception)
+            if known[b] is None or (known[a] is None and a != "robot"):
+                continue
+            if atom.predicate == "closeto":
+                # raised only: an item nearer than the sensor reads has the points behind it, further off
+                if known[b][0].distance(pose[0], pose[1]) <= place.CLOSE:
+                    values[atom] = max(values.get(atom, 0.0), 0.5 + 0.5 * known[b][1])
+                continue
+            va, vb = (spatial.view_of(known[n][0], float(eye[0]), float(eye[1]), heading) for n in (a, b))
+            if va is None or vb is None:
+                holds = False
+            elif atom.predicate == "left":
+                holds = spatial.left_of(va, vb)
+            elif atom.predicate == "right":
+                holds = spatial.left_of(vb, va)
+            else:
+                holds = spatial.behind(va, vb)
+            sure = min(known[a][1], known[b][1])
+            values[atom] = (sure if holds else 0.0) + 0.5 * (1.0 - sure)
+
+    @staticmethod
+    def _robot_near_item(atom: Atom) -> bool:
+        return atom.predicate == "closeto" and atom.args[0] == "robot" and atom.args[1] in ITEMS
 
     def _off_the_support(self, points: np.ndarray) -> np.ndarray:
         """An item's segmented points (base frame) without those that lie on the mapped support under them (within
@@ -420,13 +501,16 @@ class VisionChecks:
                 values[in_front] = geometric
         self._container_values(check, values)
         self._opening_values(atoms, values)
+        self._footprint_values(atoms, perception, values)
 
     def read_one_view(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
         """Every reading the map and the depth add to the relation networks' ``values`` for one view, but those of the
         arm (a grasp's item, a hand-over's release): how a check reads a view of a scene no arm acted in, every atom
-        taken as expected. ``vexm eval relations`` measures it beside the networks alone."""
+        taken as expected, and the robot's own place from its pose against the map (:meth:`_place_values`), as a check
+        reads it. ``vexm eval relations`` measures it beside the networks alone."""
         self._map_values(atoms, perception, values)
         self._read_the_room(atoms, atoms, atoms, perception, values)
+        values.update(self._place_values(atoms, perception))
 
     def _latest_depth(self):
         """The depth image of the stream's latest frame and the camera pose it was taken from (None: no frame)."""

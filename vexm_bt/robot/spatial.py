@@ -1,4 +1,5 @@
-"""Viewpoint relations (left, right, behind) and under, from footprints: shared by layout and truth.
+"""Viewpoint relations (left, right, behind) and under, from footprints: shared by the layout, the truth and the
+vision checks (which read them from the map and what the camera saw).
 
 Left, right and behind are taken from the robot's point of view, as the paper's relations
 are: the viewer stands at the head's pan axis and looks along the head's heading. Only
@@ -10,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from vexm_bt.sim.geometry import Rect, wrap
+from vexm_bt.robot.plane import Rect, wrap
 
 FRONT_LIMIT = math.radians(100)
 BEHIND_OVERLAP = 0.3  # share of the narrower angular extent the two must have in common
