@@ -549,3 +549,20 @@ def test_a_view_is_read_with_the_robots_place_from_the_map_as_a_check_reads_it(l
     values = {at_door: 0.0, at_shelf: 0.9}  # the networks' reading
     checks.read_one_view([at_door, at_shelf], _perception_with(lab, "cup", (*_ahead(lab, 1.5, 0.0), 0.0)), values)
     assert values == {at_door: 1.0, at_shelf: 0.0}  # the robot starts at the door (the test above)
+
+
+def test_an_item_with_no_segmented_pixel_is_placed_by_the_depth_at_its_box_centre(lab):
+    import dataclasses
+
+    from vexm_bt.robot.map_reads import world_points
+
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
+    p = _perception_with(lab, "hammer", (*_ahead(lab, 1.2, 0.0), 0.0), prob=0.9)
+    obj = p.objects["hammer"]
+    bare = dataclasses.replace(obj, geometry=ObjectGeometry(obj.box, np.zeros((0, 3)), 0.0, 0.0))
+    assert checks._place_of(bare, p.pose) is None  # no points and no depth: nothing says where
+    seen, middle = checks._place_of(dataclasses.replace(bare, centre_depth=(1.3, 0.0)), p.pose)
+    odo = lab.rig.base.odometry()
+    eye = world_points(p.pose.eye[None, :], (odo.x, odo.y, odo.theta))[0]
+    assert float(np.linalg.norm(seen - eye)) == pytest.approx(1.3, abs=0.15)  # the box's centre at the depth read
+    assert np.hypot(*(middle - eye)[:2]) > np.hypot(*(seen - eye)[:2])  # its middle behind the face seen

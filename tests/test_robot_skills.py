@@ -654,3 +654,22 @@ def test_raise_arm_steps_closer_when_the_hand_is_beyond_reach():
     assert sum(forward for forward, _ in base.moves if forward > 0) > 0.1  # it stepped towards the hand
     q = body.from_jaco(world.rig.devices.arm.joints)
     assert float(np.linalg.norm(np.array(_tcp(world, q)) - hand)) < 0.12  # and its hand ended by the person's
+
+
+def test_an_item_is_looked_for_where_the_plan_believes_it_lies_among_the_places_it_was_seen():
+    from vexm_bt.robot.poses import Perception, Poses
+
+    floor, table = np.array([1.5, -1.0, 0.03]), np.array([-0.3, 0.8, 0.8])
+
+    class Seen(Perception):
+        def pose(self, name):
+            return table  # the newest sighting: a false detection on the table
+
+        def sightings(self, name):
+            return [table, floor]
+
+    poses = Poses(load_map(MAP), Seen())
+    assert poses.item("hammer") is table
+    assert poses.item("hammer", on="floor") is floor  # the grasp from the floor aims where it was seen lying there
+    assert poses.item("hammer", on="table") is table
+    assert poses.item("hammer", on="shelf") is table  # seen over no shelf: where it was seen last

@@ -28,6 +28,11 @@ class Perception:
     def pose(self, name: str) -> np.ndarray | None:
         return None
 
+    def sightings(self, name: str) -> list[np.ndarray]:
+        """Where ``name`` has been perceived, newest first (a perception that keeps one place: that one)."""
+        p = self.pose(name)
+        return [] if p is None else [p]
+
     def stamp(self) -> float | None:
         """When the newest percept arrived (time.monotonic()), or None before any."""
         return None
@@ -125,7 +130,16 @@ class Poses:
         return self.perception.pose("hand")
 
     # ------------------------------------------------------------ items
-    def item(self, name: str) -> np.ndarray | None:
+    def item(self, name: str, on: str | None = None) -> np.ndarray | None:
+        """Where an item is: where perception last put it; with ``on`` (where the plan believes it lies: a surface,
+        a container, the floor), the newest place it was perceived at over that in the map, where there is one. A
+        repair believed a hammer dropped by the toolbox on the floor, where a search had seen it, but a false
+        detection of it on the table came after, and ten grasps from the floor aimed there, out of reach."""
+        if on is not None:
+            for p in self.perception.sightings(name):
+                under = self.map.support_under(float(p[0]), float(p[1]), float(p[2]))
+                if under is not None and under[0] == on:
+                    return p
         return self.perception.pose(name)
 
     def holds(self, atom: Atom) -> bool | None:

@@ -200,18 +200,20 @@ class Robot:
     def lowest_grip(self) -> float:
         return SHOULDER[2] + self.dev.arm.limits.workspace_min_z + GRIP_CLEARANCE
 
-    def item_extent(self, item: str) -> tuple[np.ndarray, float, float] | str:
-        """An item's centre, the height of what it rests on, and its own height (from where perception puts it)."""
-        c = self.poses.item(item)
+    def item_extent(self, item: str, on: str | None = None) -> tuple[np.ndarray, float, float] | str:
+        """An item's centre, the height of what it rests on, and its own height (from where perception puts it; over
+        ``on``, where the plan believes it lies, where it was perceived there: :meth:`Poses.item`)."""
+        c = self.poses.item(item, on)
         if c is None:
             return f"no pose for {item}: it is not perceived"
         under = self.poses.map.support_under(float(c[0]), float(c[1]), float(c[2]))
         bottom = under[1] if under is not None else 0.0
         return c, bottom, float(np.clip(2 * (c[2] - bottom), 0.01, 0.4))
 
-    def grasp_point(self, item: str, front: bool) -> np.ndarray | str:
-        """Where the hand closes on an item: mid-height from the front, near its top from above (as the simulator's)."""
-        ext = self.item_extent(item)
+    def grasp_point(self, item: str, front: bool, on: str | None = None) -> np.ndarray | str:
+        """Where the hand closes on an item (lying on ``on``, where given): mid-height from the front, near its top
+        from above (as the simulator's)."""
+        ext = self.item_extent(item, on)
         if isinstance(ext, str):
             return ext
         c, bottom, h = ext
@@ -414,13 +416,13 @@ def _pick(r: Robot, item: str, where: str) -> list[Phase]:
             return f"{item} is in the person's hand"
         if r.poses.seen(item) is False:
             return f"{item} is not in view"
-        grip = r.grasp_point(item, front)
+        grip = r.grasp_point(item, front, on=where)
         if isinstance(grip, str):
             return grip
         if not front:
-            grip = _below_misses(r, item, grip)
+            grip = _below_misses(r, item, grip, where)
         state["grip"] = grip
-        ext = r.item_extent(item)
+        ext = r.item_extent(item, where)
         state["hold"] = float(grip[2] - ext[1]) if not isinstance(ext, str) else 0.04
         return None
 
@@ -477,14 +479,14 @@ def _pick(r: Robot, item: str, where: str) -> list[Phase]:
             r.reach(lifted, (*pitches, *TOP_PITCHES), clamp=True, name="lift"), _retract(r), r.stow(), step_back]
 
 
-def _below_misses(r: Robot, item: str, grip: np.ndarray) -> np.ndarray:
+def _below_misses(r: Robot, item: str, grip: np.ndarray, where: str | None = None) -> np.ndarray:
     """A top grasp aimed where earlier ones at the item closed on nothing goes MISS_LOWER lower for each (never below
     the lowest grip or the item's bottom): the top of a thing seen from above reads high (a spray bottle standing
     on the floor read 4 cm tall, and its grasp, aimed 8 cm above it, closed on air ten times on the same reading)."""
     misses = [m for m in r.memory.missed.get(item, ()) if math.hypot(*(m[:2] - grip[:2])) <= MISS_SAME]
     if not misses:
         return grip
-    ext = r.item_extent(item)
+    ext = r.item_extent(item, where)
     bottom = ext[1] if not isinstance(ext, str) else 0.0
     lowest = max(r.lowest_grip(), bottom + MISS_ABOVE_BOTTOM)
     z = min(float(grip[2]), min(float(m[2]) for m in misses) - MISS_LOWER)

@@ -56,6 +56,9 @@ class SeenPerception(Perception):
             return c.located.get(name, c.located.get("person"))
         return c.centres.get(name, c.seen.get(name))  # an item's middle: where a grasp aims
 
+    def sightings(self, name: str) -> list:
+        return list(self.checks.sightings.get(name, ()))
+
     def stamp(self) -> float | None:
         return self.checks.located_at
 

@@ -81,6 +81,8 @@ MAX_ITEM_HEIGHT = 0.4  # m: the tallest item the lab's skills handle (a grasp's 
 LET_GO_AT_HAND = 0.5  # m: fingers that opened this near where the person's hand was last seen let go at that hand (its
 # point is the depth at its box: a hand-over let go 0.3 m from it)
 LYING_P = 0.8  # what that depth says of the item let go lying there: something does, whatever the detector missed
+SIGHTINGS = 6  # an item's places kept, newest first: a false detection elsewhere does not erase where it really was
+SAME_SIGHTING = 0.1  # m between two middles read of the same place
 VIEW_RELATIONS = ("left", "right", "behind")  # read from where things lie as the camera sees them (_footprint_values)
 VIEW_SURE = 0.3  # p of a detection from which where it lies tells those
 FOOTPRINT_HALF = (0.02, 0.3)  # m: the least and most half width of a floor rectangle read from points
@@ -105,6 +107,7 @@ class VisionChecks:
         self.acting_on: tuple[str, ...] = ()  # the arguments of the step acting now
         self.located: dict[str, np.ndarray] = {}  # the person and their hand: world points where last seen
         self.centres: dict[str, np.ndarray] = {}  # item -> where its middle is, behind the surface seen (_centre_behind)
+        self.sightings: dict[str, list[np.ndarray]] = {}  # item -> its middles where last seen, newest first (SIGHTINGS kept)
         self.located_at: float | None = None  # when anything was last seen (time.monotonic())
         # the robot's map of the lab: the fixed landmarks' footprints (the person moves: pixels find them), the
         # container insides (world boxes), the lids' and doors' panels closed and open (world points, half thickness)
@@ -179,6 +182,8 @@ class VisionChecks:
             if placed is None:
                 continue
             self.seen[name], self.centres[name] = placed
+            earlier = [c for c in self.sightings.get(name, ()) if float(np.linalg.norm(c - placed[1])) > SAME_SIGHTING]
+            self.sightings[name] = [placed[1], *earlier][:SIGHTINGS]
             self.seen_p[name] = obj.prob
             if name == self.let_go:
                 self.let_go_seen = self.seen[name]
@@ -198,14 +203,22 @@ class VisionChecks:
     def _place_of(self, obj, camera: CameraPose) -> tuple[np.ndarray, np.ndarray] | None:
         """Where a perceived item is (world points): where it was seen (its points' median) and its middle (where a
         grasp aims); where its points are the surface behind it, both where its box puts it
-        (:meth:`_resting_too_near`, :meth:`_before_its_points`). None: nothing says where."""
+        (:meth:`_resting_too_near`, :meth:`_before_its_points`); where it has no points, by the depth at its box's
+        centre. None: nothing says where."""
         near = self._resting_too_near(obj, camera)
         if near is None:
             near = self._before_its_points(obj, camera)
         if near is not None:
             return near, near
         if not obj.geometry.has_points:
-            return None
+            # the segmentation kept no pixel of it: the box's centre at the depth read there (as _where_seen reads it),
+            # its middle half its depth behind (a hammer on the floor seen at 0.94 at the picture's edge was read on the
+            # floor there, but its place stayed where it had lain before, on the table, and ten grasps aimed there)
+            depth = obj.centre_depth[0]
+            if depth <= 0:
+                return None
+            front = _box_centre_at(camera, obj.box, depth)
+            return self.rig.to_world(front), self._half_depth_behind(obj.box, camera, front, depth)
         points = self._off_the_support(obj.geometry.points)
         return self.rig.to_world(np.median(points, axis=0)), self._middle_height(obj.box, camera, _centre_behind(points, camera.eye))
 
