@@ -673,3 +673,31 @@ def test_an_item_is_looked_for_where_the_plan_believes_it_lies_among_the_places_
     assert poses.item("hammer", on="floor") is floor  # the grasp from the floor aims where it was seen lying there
     assert poses.item("hammer", on="table") is table
     assert poses.item("hammer", on="shelf") is table  # seen over no shelf: where it was seen last
+
+
+class _RepairStream(_FakeStream):
+    """The fake stream, as a repair's look reads it: a cup in view, the robot's hand not (the arm stowed)."""
+
+    def __init__(self):
+        import types
+
+        super().__init__()
+        self.relations = types.SimpleNamespace(probabilities=lambda atoms, perception: {a: 0.0 for a in atoms})
+        self.perception.prob = lambda name: self.perception.objects[name].prob if name in self.perception.objects else 0.0
+
+    def perceive(self):
+        return self.perception
+
+
+def test_a_repairs_look_takes_the_robots_own_hand_from_the_arm_in_view_or_not():
+    arm = _EmptyHandArm()
+    rig = RobotRig({"base": FakeBase(*TABLE_STANCE), "arm": arm, "pan_tilt": FakePanTilt(), "camera": _FakeCamera()},
+                   load_map(MAP))
+    rig.connect()
+    world = RobotWorld(rig, checks="vision", stream=_RepairStream())
+    free = Atom("free", ("robot", "robothand"))
+    arm.closed = True  # closed all the way: what it held slipped out (out of view: the arm is stowed)
+    assert world.vision.perceive_about(["robot", "cup"])[free] == 1.0
+    assert free not in world.vision.perceive_about(["cup"])  # a look about the cup alone says nothing of the hand
+    arm.state = lambda: ArmState(arm.joints, True, closure=0.4)  # the fingers stopped on an item: no word of a free hand
+    assert free not in world.vision.perceive_about(["robot", "cup"])

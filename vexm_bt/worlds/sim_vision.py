@@ -930,8 +930,11 @@ class VisionChecks:
         out.update(read)
         out = what_a_repair_may_believe(out, perception.prob, mapped=read)
         free = Atom("free", ("robot", "robothand"))
-        if free in out and self.rig.arm_state().holds_nothing:
-            out[free] = 1.0  # the arm's word on its own hand, as in a check (a served search's repair read it 0.4: no plan)
+        if (free in out or "robot" in names) and self.rig.arm_state().holds_nothing:
+            # the arm's word on its own hand, as in a check, in view or not (a served search's repair read it 0.4; an
+            # item that slipped during an approach left the hand free out of view, the repair kept it full, and no
+            # plan could open the toolbox or pick the item up: no plan)
+            out[free] = 1.0
         # where the robot stands is known in view or not: its place relative to every mapped landmark named, and
         # to all of them and the floor when the robot itself is asked about (a repair then believes "on the floor"
         # where it is close to nothing, as the ground truth says, and can plan an approach from there)
