@@ -566,3 +566,27 @@ def test_an_item_with_no_segmented_pixel_is_placed_by_the_depth_at_its_box_centr
     eye = world_points(p.pose.eye[None, :], (odo.x, odo.y, odo.theta))[0]
     assert float(np.linalg.norm(seen - eye)) == pytest.approx(1.3, abs=0.15)  # the box's centre at the depth read
     assert np.hypot(*(middle - eye)[:2]) > np.hypot(*(seen - eye)[:2])  # its middle behind the face seen
+
+
+def test_a_person_cut_off_by_the_pictures_bottom_edge_is_no_further_than_it_not_there(lab):
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
+    seg = cup_on_table_perception().objects["cup"].segment
+    level = CameraPose(290.0, 290.0, 160.0, 120.0, np.array([0.0, 0.0, 1.2]), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]))
+    close = Atom("closeto", ("robot", "person"))
+
+    def person(box, centre_depth):
+        obj = PerceivedObject("person", 0.9, box, seg, ObjectGeometry(box, np.zeros((0, 3)), 0.0, 0.0), centre_depth=centre_depth)
+        return Perception({"person": obj}, level, (320, 240))
+
+    near = person((100.0, 1.6, 220.0, 240.0), (0.0, 1.0))  # fills the picture but for regressed edges, no depth at its centre
+    prob, points = checks._person_points(near)
+    assert len(points) == 1 and float(np.hypot(*points[0][:2])) == pytest.approx(0.8, abs=0.05)  # nearer than the sensor reads
+    assert checks._person_close(near) == pytest.approx(0.9)
+    cut_far = person((120.0, 30.0, 200.0, 240.0), (2.4, 0.0))  # the head level: the bottom edge meets the floor ~2.4 m out
+    prob, points = checks._person_points(cut_far)
+    assert len(points) == 1 and float(np.hypot(*points[0][:2])) == pytest.approx(2.4, abs=0.1)  # the body, not the cut feet
+    values = {close: 0.7}
+    checks._person_values([close], person((120.0, 30.0, 200.0, 240.0), (0.0, 0.2)), values)
+    assert values[close] == 0.7  # cut off, no depth: where the edge meets the floor is only a far bound, the network's stays
+    body_before_footprint = person((120.0, 30.0, 200.0, 200.0), (0.87, 0.0))
+    assert checks._person_close(body_before_footprint) == pytest.approx(0.9)  # its footprint reaches 4 cm nearer

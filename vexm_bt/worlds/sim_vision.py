@@ -64,6 +64,9 @@ GRASP_REACH = 0.25  # m: an item last seen this close to where the fingers close
 # one's points centre well below a grasp at its top; a spray bottle's lay 0.2 m from it)
 DEPTH_RANGE = (XTION.min_depth, XTION.max_depth)  # m: what the depth sensor reads; nearer or further reads nothing
 PERSON_TALLEST = 2.0  # m: a person filling the image's height is within PERSON_TALLEST * fy / height of the camera
+EDGE_SLACK = 3.0  # px: a box edge this near the image's edge is cut by it (the detector's boxes are regressed)
+PERSON_FRONT = 0.04  # m the person's footprint reaches before the body the depth reads (the map's half depth 0.16 m, the
+# torso's 0.12 m; their shoes reach 0.15 m)
 PERSON_HAND = 0.07  # m: the width of a hand, so that a hand's box this wide at the sensor's far limit is none
 FLAT = 0.035  # m: an item whose points rise less than this lies flat, its whole top in view
 CENTRE_SHIFT = 0.06  # m: the most an item's middle lies behind the median of the surface seen (half a large item)
@@ -696,40 +699,60 @@ class VisionChecks:
         point = _point_towards(perception.pose, obj, target, ITEM_WIDTH)
         return obj.prob if point is not None and float(np.linalg.norm(point - target)) <= place.HANDS_CLOSE else 0.0
 
+    @classmethod
+    def _person_points(cls, perception) -> tuple[float, list[np.ndarray]]:
+        """p(person) and where the person is (base-frame points), the surest first (none: not seen): the body's
+        reading and the feet's of :meth:`_person_readings`."""
+        prob, body, feet = cls._person_readings(perception)
+        return prob, [p for p in (body, feet) if p is not None]
+
     @staticmethod
-    def _person_points(perception) -> tuple[float, list[np.ndarray]]:
-        """p(person) and where the person is (base-frame points), by up to three readings, the surest first
-        (none: not seen). The body: the depth read at the centre of their box (the segmentation can settle on
-        the wall behind a shirt of the wall's colour). A hole there, with the person filling the image's height:
-        a person under PERSON_TALLEST seen so is nearer than the sensor's far limit, so the hole means nearer
-        than its least range (the point at that range on the ray through the box's centre, the furthest they
-        can be). The feet: where the bottom of their box meets the floor (a box cut off by the image's bottom
-        edge has them nearer still)."""
+    def _person_readings(perception) -> tuple[float, np.ndarray | None, np.ndarray | None]:
+        """p(person) and two readings of where they are (base-frame points; None: not read). The body: the depth read
+        at the centre of their box (the segmentation can settle on the wall behind a shirt of the wall's colour). A
+        hole there, with the person filling the image's height (within EDGE_SLACK pixels: a box's edges are
+        regressed): a person under PERSON_TALLEST seen so is nearer than the sensor's far limit, so the hole means
+        nearer than its least range (the point at that range on the ray through the box's centre, the furthest they
+        can be). The feet: where the bottom of their box meets the floor, but not where the image's bottom edge cuts
+        the box: the feet are nearer than that then (:meth:`_person_beyond`; a person 0.8 m off with the head level
+        was placed 2.6 m off there, and the approach went there)."""
         person = perception.objects.get("person") if perception is not None else None
         if person is None:
-            return 0.0, []
+            return 0.0, None, None
         pose = perception.pose
         x0, y0, x1, y1 = person.box
         depth, holes = person.centre_depth
         height = perception.image_size[1]
-        fills_height = y0 <= 1.0 and y1 >= height - 1.0 and PERSON_TALLEST * pose.fy / height < DEPTH_RANGE[1]
-        points = []
+        cut = y1 >= height - EDGE_SLACK
+        fills_height = y0 <= EDGE_SLACK and cut and PERSON_TALLEST * pose.fy / height < DEPTH_RANGE[1]
+        body = None
         if depth > 0:
-            points.append(_box_centre_at(pose, person.box, depth))
+            body = _box_centre_at(pose, person.box, depth)
         elif fills_height and holes >= NO_DEPTH:
-            points.append(_box_centre_at(pose, person.box, DEPTH_RANGE[0]))
-        feet = pose.on_floor(0.5 * (x0 + x1), y1 - 1.0)
-        if feet is not None:
-            points.append(feet)
-        return person.prob, points
+            body = _box_centre_at(pose, person.box, DEPTH_RANGE[0])
+        feet = None if cut else pose.on_floor(0.5 * (x0 + x1), y1 - 1.0)
+        return person.prob, body, feet
+
+    @staticmethod
+    def _person_beyond(perception) -> np.ndarray | None:
+        """A point the person is no further than (base frame): where the image's bottom edge, which cuts their box,
+        meets the floor below its middle; None where it does not cut it."""
+        person = perception.objects.get("person") if perception is not None else None
+        if person is None or person.box[3] < perception.image_size[1] - EDGE_SLACK:
+            return None
+        return perception.pose.on_floor(0.5 * (person.box[0] + person.box[2]), person.box[3] - 1.0)
 
     @classmethod
     def _person_close(cls, perception) -> float:
         """p(person) where a reading of :meth:`_person_points` puts the person within place.CLOSE of the robot's
-        centre (0: too far, or not told). The relation network read CloseTo(robot, person) 0.27-0.5 at an
-        approach's standoff, where the person fills the image with the head level."""
-        prob, points = cls._person_points(perception)
-        return prob if any(float(np.hypot(p[0], p[1])) <= place.CLOSE for p in points) else 0.0
+        centre, or the point they are no further than lies within it (:meth:`_person_beyond`); 0: too far, or not
+        told. The truth's rule is the distance to the person's footprint, whose edge lies PERSON_FRONT before the
+        body the depth reads. The relation network read CloseTo(robot, person) 0.27-0.5 at an approach's standoff,
+        where the person fills the image with the head level."""
+        prob, body, feet = cls._person_readings(perception)
+        near = [float(np.hypot(body[0], body[1])) - PERSON_FRONT] if body is not None else []
+        near += [float(np.hypot(p[0], p[1])) for p in (feet, cls._person_beyond(perception)) if p is not None]
+        return prob if any(d <= place.CLOSE for d in near) else 0.0
 
     @classmethod
     def _person_in_front(cls, perception) -> float | None:
@@ -773,7 +796,9 @@ class VisionChecks:
         """CloseTo(robot, person): where depth places the person (:meth:`_person_points`), :meth:`_person_close`
         says it; else the relation network's reading. The network read a person 2 m away close at 0.58 after
         they had walked off, and the raise-arm planned from there met no hand, ten times over."""
-        return cls._person_close(perception) if cls._person_points(perception)[1] else network
+        beyond = cls._person_beyond(perception)
+        bounded = beyond is not None and float(np.hypot(beyond[0], beyond[1])) <= place.CLOSE  # a far bound says nothing
+        return cls._person_close(perception) if cls._person_points(perception)[1] or bounded else network
 
     def _container_values(self, atoms: Sequence[Atom], values: dict[Atom, float]) -> None:
         """Empty(c) of a container in the map from the depth of the latest frame, where it shows enough of the inside
