@@ -589,12 +589,17 @@ def test_a_path_from_beside_a_box_goes_round_it():
         prev = wp
 
 
-def test_with_vision_checks_what_the_hand_holds_is_the_arms_word_once_its_fingers_hold_nothing():
-    arm = FakeArm()
+def _vision_world(arm, stream) -> RobotWorld:
+    """A robot world with vision checks at the table's stance, over ``arm`` and a fake stream."""
     rig = RobotRig({"base": FakeBase(*TABLE_STANCE), "arm": arm, "pan_tilt": FakePanTilt(), "camera": _FakeCamera()},
                    load_map(MAP))
     rig.connect()
-    world = RobotWorld(rig, checks="vision", stream=_FakeStream())
+    return RobotWorld(rig, checks="vision", stream=stream)
+
+
+def test_with_vision_checks_what_the_hand_holds_is_the_arms_word_once_its_fingers_hold_nothing():
+    arm = FakeArm()
+    world = _vision_world(arm, _FakeStream())
     world.robot.memory.held = "cup"  # the grasp closed on the cup
     arm.closed = True
     assert world.robot.memory.held == "cup"
@@ -691,10 +696,7 @@ class _RepairStream(_FakeStream):
 
 def test_a_repairs_look_takes_the_robots_own_hand_from_the_arm_in_view_or_not():
     arm = _EmptyHandArm()
-    rig = RobotRig({"base": FakeBase(*TABLE_STANCE), "arm": arm, "pan_tilt": FakePanTilt(), "camera": _FakeCamera()},
-                   load_map(MAP))
-    rig.connect()
-    world = RobotWorld(rig, checks="vision", stream=_RepairStream())
+    world = _vision_world(arm, _RepairStream())
     free = Atom("free", ("robot", "robothand"))
     arm.closed = True  # closed all the way: what it held slipped out (out of view: the arm is stowed)
     assert world.vision.perceive_about(["robot", "cup"])[free] == 1.0
