@@ -222,3 +222,22 @@ def test_the_served_backend_numbers_its_records_and_says_when_one_may_still_come
     assert not faults.status()["pending"] and faults.status()["published"] == 1
     assert [(t, m["seq"], m["changed"]) for t, m in sent] == [("/vexm/faults", 1, ["+(on cup floor)", "-(holding robot cup)"])]
     assert not ServedFaults("", 1, lab, truth, sent.append).status(motion_pending=True)["pending"]  # nothing armed
+
+
+def test_an_effect_under_way_is_pending_after_an_experiment_disarmed_its_last_kind():
+    import io
+
+    from vexm_bt.experiment.faults import OnceInjector
+    from vexm_bt.serve.faults import ServedFaults
+
+    lab = SimpleNamespace(scene=SimpleNamespace(time=1.5, unsettled=False))
+    truth = SimpleNamespace(atoms_now=lambda fresh=False: set())
+    faults = ServedFaults("", 1, lab, truth, lambda topic, msg: None, stream=io.StringIO())
+    faults.injector = OnceInjector(["person_moved"])  # as an experiment arms an episode
+    assert faults.draw("approach", ("robot", "here", "person")) == "person_moved" and not faults.armed
+    walked = []
+    faults.run(lambda dt: walked.append(dt) or len(walked) >= 3)  # the person walks off for three steps
+    assert faults.status()["pending"]  # the robot run waits for its record
+    for _ in range(3):
+        faults.step(0.1)
+    assert not faults.status()["pending"]

@@ -57,7 +57,9 @@ class ServedFaults:
     def status(self, motion_pending: bool = False) -> dict:
         """What a robot run needs to wait for its faults: the topic, the records so far and whether one
         may still come of what just happened (an effect settling, or a base motion not yet ended)."""
-        pending = self.armed and (bool(self._effects) or motion_pending)
+        # an effect under way counts whatever is still armed: an experiment disarms each kind as it fires, and a person
+        # walking off after the last one was taken for nothing pending (its record came an action late)
+        pending = bool(self._effects) or (self.armed and motion_pending)
         return {"topic": TOPIC, "spec": self.spec, "published": len(self.records), "pending": pending}
 
     def draw(self, action: str, args: tuple[str, ...]) -> str | None:
