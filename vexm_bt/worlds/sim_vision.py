@@ -743,15 +743,22 @@ class VisionChecks:
         return perception.pose.on_floor(0.5 * (person.box[0] + person.box[2]), person.box[3] - 1.0)
 
     @classmethod
-    def _person_close(cls, perception) -> float:
-        """p(person) where a reading of :meth:`_person_points` puts the person within place.CLOSE of the robot's
-        centre, or the point they are no further than lies within it (:meth:`_person_beyond`); 0: too far, or not
-        told. The truth's rule is the distance to the person's footprint, whose edge lies PERSON_FRONT before the
-        body the depth reads. The relation network read CloseTo(robot, person) 0.27-0.5 at an approach's standoff,
-        where the person fills the image with the head level."""
+    def _person_distances(cls, perception) -> tuple[float, list[float], bool]:
+        """p(person), how far the readings put the person's footprint from the robot's centre (the body's less
+        PERSON_FRONT, the feet's, or the far bound of :meth:`_person_beyond`), and whether the body or the feet were
+        read (a far bound alone does not place them)."""
         prob, body, feet = cls._person_readings(perception)
         near = [float(np.hypot(body[0], body[1])) - PERSON_FRONT] if body is not None else []
         near += [float(np.hypot(p[0], p[1])) for p in (feet, cls._person_beyond(perception)) if p is not None]
+        return prob, near, body is not None or feet is not None
+
+    @classmethod
+    def _person_close(cls, perception) -> float:
+        """p(person) where a reading of :meth:`_person_distances` puts the person within place.CLOSE of the robot's
+        centre; 0: too far, or not told. The truth's rule is the distance to the person's footprint, whose edge lies
+        PERSON_FRONT before the body the depth reads. The relation network read CloseTo(robot, person) 0.27-0.5 at an
+        approach's standoff, where the person fills the image with the head level."""
+        prob, near, _ = cls._person_distances(perception)
         return prob if any(d <= place.CLOSE for d in near) else 0.0
 
     @classmethod
@@ -796,9 +803,11 @@ class VisionChecks:
         """CloseTo(robot, person): where depth places the person (:meth:`_person_points`), :meth:`_person_close`
         says it; else the relation network's reading. The network read a person 2 m away close at 0.58 after
         they had walked off, and the raise-arm planned from there met no hand, ten times over."""
-        beyond = cls._person_beyond(perception)
-        bounded = beyond is not None and float(np.hypot(beyond[0], beyond[1])) <= place.CLOSE  # a far bound says nothing
-        return cls._person_close(perception) if cls._person_points(perception)[1] or bounded else network
+        prob, near, placed = cls._person_distances(perception)
+        close = any(d <= place.CLOSE for d in near)
+        if not placed and not close:  # nothing read, or only a far bound beyond the closeness: it says nothing
+            return network
+        return prob if close else 0.0
 
     def _container_values(self, atoms: Sequence[Atom], values: dict[Atom, float]) -> None:
         """Empty(c) of a container in the map from the depth of the latest frame, where it shows enough of the inside
