@@ -7,13 +7,14 @@ the base stands at that landmark's approach stance, the head looks at the landma
 the stream saw the item (as a grasp's post-check re-aims), and the stream reads the view. Then each
 item of the table is laid on the floor 0.6-1.1 m ahead of the robot at a random heading (the robot
 at the table's stance facing away) and read likewise, the head aimed at it. The item's
-middle is taken two ways from the last reading, as ``VisionChecks._remember`` takes it: as before
-``_middle_height`` (from its segmented points, ``_centre_behind``, or from its box alone where the
-points are what lies behind it: the baseline) and now (the points' place at the height the box
-shows above the mapped support where the box's top is seen from the side, ``_middle_height``). Reported: items, the mean
-horizontal error of the middle, and the error of a grasp from above (the skills' ``grasp_point``:
-near the item's top, from the support's height and twice the middle's height above it): mean, and
-how many are off by more than 3 and 5 cm, with the ratio new / baseline.
+middle is taken three ways from the last reading: before ``_middle_height`` (from its segmented points,
+``_centre_behind``, or from its box alone where the points are what lies behind it: the baseline), without the
+box's bearing (the points' place at the height the box shows above the mapped support where the box's top is
+seen from the side, ``_middle_height``), and as ``VisionChecks._place_of`` takes it now (that, turned about the
+eye to the bearing of the box's centre, ``_at_box_bearing``). Reported: items, the mean horizontal error of the
+middle and how many are off by more than 4.5 cm (a closing grasp takes what lies within 5 cm), and the error of
+a grasp from above (the skills' ``grasp_point``: near the item's top, from the support's height and twice the
+middle's height above it): mean, and how many are off by more than 3 and 5 cm, with the ratios.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 SURFACES = ("table", "shelf")
+XY_MISS = 0.045  # m: a middle further than this off misses (a closing grasp takes what lies within 5 cm of the hand)
 
 
 def top_grasp_z(bottom: float, middle_z: float) -> float:
@@ -67,10 +69,10 @@ def run(seeds: range, models_dir: str | None = None) -> dict:
 
     from vexm_bt.planning.vocabulary import lab as vocabulary
     from vexm_bt.worlds.sim import SimConfig, SimWorld
-    from vexm_bt.worlds.sim_vision import _centre_behind
+    from vexm_bt.worlds.sim_vision import _at_box_bearing, _centre_behind
 
     items = set(vocabulary().items)
-    rows = {"points": [], "checks": []}
+    rows = {"points": [], "no bearing": [], "checks": []}
     unseen = 0
     for seed in seeds:
         world = SimWorld(SimConfig(seed=seed, checks="vision", models_dir=models_dir))
@@ -109,9 +111,11 @@ def run(seeds: range, models_dir: str | None = None) -> dict:
                 boxed = checks._resting_too_near(obj, camera)  # the rules that put it by its box alone, before and now
                 if boxed is None:
                     boxed = checks._before_its_points(obj, camera)
-                behind = _centre_behind(obj.geometry.points, camera.eye)
+                behind = _centre_behind(checks._off_the_support(obj.geometry.points), camera.eye)  # as _place_of reads them
                 estimates = {"points": checks.rig.to_world(behind) if boxed is None else boxed,
-                             "checks": checks._middle_height(obj.box, camera, behind) if boxed is None else boxed}
+                             "no bearing": checks._middle_height(obj.box, camera, behind) if boxed is None else boxed,
+                             "checks": checks._middle_height(obj.box, camera, _at_box_bearing(camera, obj.box, behind))
+                             if boxed is None else boxed}
                 for name, middle in estimates.items():
                     grasp = top_grasp_z(support_below(checks, middle), float(middle[2]))
                     rows[name].append((float(np.hypot(*(middle - truth)[:2])), abs(grasp - true_grasp), where))
@@ -121,9 +125,10 @@ def run(seeds: range, models_dir: str | None = None) -> dict:
         n = len(r)
         return {"items": n, "xy_error_m": round(sum(a for a, _, _ in r) / max(n, 1), 4),
                 "grasp_z_error_m": round(sum(b for _, b, _ in r) / max(n, 1), 4),
-                "over_3cm": sum(b > 0.03 for _, b, _ in r), "over_5cm": sum(b > 0.05 for _, b, _ in r)}
+                "over_3cm": sum(b > 0.03 for _, b, _ in r), "over_5cm": sum(b > 0.05 for _, b, _ in r),
+                "xy_over_4_5cm": sum(a > XY_MISS for a, _, _ in r)}
     out = {"seeds": [seeds.start, seeds.stop], "unseen": unseen,
-           "baseline_points": summary(rows["points"]), "checks": summary(rows["checks"])}
+           "baseline_points": summary(rows["points"]), "no_bearing": summary(rows["no bearing"]), "checks": summary(rows["checks"])}
     for where in (*SURFACES, "floor"):
         out[where] = {name: summary([row for row in r if row[2] == where]) for name, r in rows.items()}
     return out
@@ -142,15 +147,17 @@ def main() -> None:
         return
     base, new = result["baseline_points"], result["checks"]
     print(f"item middles, lab seeds {args.seeds} ({new['items']} items seen, {result['unseen']} not)")
-    print(f"{'':24}{'xy err m':>10}{'grasp z err m':>15}{'> 3 cm':>8}{'> 5 cm':>8}")
-    for name, r in (("before (baseline)", base), ("the checks' middle", new)):
-        print(f"{name:24}{r['xy_error_m']:>10.3f}{r['grasp_z_error_m']:>15.3f}{r['over_3cm']:>8}{r['over_5cm']:>8}")
+    print(f"{'':24}{'xy err m':>10}{'xy > 4.5 cm':>13}{'grasp z err m':>15}{'z > 3 cm':>10}{'z > 5 cm':>10}")
+    for name, r in (("before (baseline)", base), ("no box bearing", result["no_bearing"]), ("the checks' middle", new)):
+        print(f"{name:24}{r['xy_error_m']:>10.3f}{r['xy_over_4_5cm']:>13}{r['grasp_z_error_m']:>15.3f}{r['over_3cm']:>10}{r['over_5cm']:>10}")
     for where in (*SURFACES, "floor"):
         b, c = result[where]["points"], result[where]["checks"]
         print(f"  on the {where:<6} {c['items']:>3} items: xy err {b['xy_error_m']:.3f} -> {c['xy_error_m']:.3f} m,"
               f" grasp z err {b['grasp_z_error_m']:.3f} -> {c['grasp_z_error_m']:.3f} m, > 5 cm {b['over_5cm']} -> {c['over_5cm']}")
     ratio = new["grasp_z_error_m"] / base["grasp_z_error_m"] if base["grasp_z_error_m"] else float("nan")
     print(f"ratio grasp z error (checks / baseline): {ratio:.2f}")
+    old = result["no_bearing"]["xy_error_m"]
+    print(f"ratio xy error (checks / no box bearing): {new['xy_error_m'] / old if old else float('nan'):.2f}")
 
 
 if __name__ == "__main__":

@@ -186,3 +186,15 @@ def test_the_persons_hand_holds_by_the_more_certain_of_the_crop_and_the_hands_de
     assert relations.given_at_gripper(p) == pytest.approx(0.85 * 0.29)  # a holding hand elsewhere says nothing here
     hand.box, hand.holding = (170.0, 80.0, 200.0, 115.0), 0.1
     assert relations.given_at_gripper(p) == pytest.approx(0.85 * 0.29)  # the detector's empty hand does not lower it
+
+
+def test_an_item_between_fingers_the_arm_says_hold_nothing_is_in_the_persons_hand():
+    """The crop read a screwdriver just given at 0.98 and P(holds) under 0.05: the arm's hand holds nothing, so the
+    item between its fingers is in the person's hand there."""
+    crop = {c: 0.0 for c in grasp.CLASSES} | {"empty": 0.02, "screwdriver": 0.98, grasp.CLOSE: 0.6, grasp.HOLDS: 0.03}
+    p, _ = _cup_with_robot_hand(crop, holding=0.0)
+    assert relations.given_at_gripper(p) == pytest.approx(0.6 * 0.03 * 0.02)  # the arm not asked: its fingers may hold it
+    p.objects["robothand"].arm_empty = True
+    assert relations.given_at_gripper(p) == pytest.approx(0.6 * 0.98)
+    p.objects["robothand"].grasp = crop | {"empty": 0.97, "screwdriver": 0.03}  # nothing between the fingers: it fell
+    assert relations.given_at_gripper(p) == pytest.approx(0.6 * 0.03)

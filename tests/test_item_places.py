@@ -18,6 +18,8 @@ from vexm_bt.worlds.sim import SimConfig, SimWorld  # noqa: E402
     (4, "cup", "table", False),  # at the table's front edge, 0.75 m from the camera: no depth on it
     (3, "hammer", "shelf", True),  # at the shelf's edge
     (1, "cup", "table", False),  # read in depth: placed from its points, as before
+    # lengthwise across the view: its points lean to the head the segmentation kept, its box spans it all
+    (44, "hammer", "table", False),
 ])
 def test_an_item_at_the_approach_is_placed_where_the_fingers_take_it(seed, item, where, front):
     world = SimWorld(SimConfig(seed=seed, checks="vision"))

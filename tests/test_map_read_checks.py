@@ -162,6 +162,35 @@ def test_an_item_let_go_at_the_persons_hand_and_lying_below_leaves_their_hand_fr
     assert bool(looked) is (where == "at the hand")
 
 
+@pytest.mark.parametrize("offset, counts", [((0.3, 0.0), True), ((0.0, -0.4), True), ((0.55, 0.3), False)])
+def test_an_item_seen_on_the_floor_far_from_where_it_could_have_fallen_is_not_the_one_let_go(lab, offset, counts):
+    """A false "cup" seen at the picture's corner 0.47 m from below where the fingers opened, 0.57 m from the person's
+    hand that held the cup, had the hand-over read failed. A dropped item lies within DROP_SPREAD of below the
+    fingers or the person's hand."""
+    from types import SimpleNamespace
+
+    from vexm_bt.worlds.sim_vision import DROP_SPREAD
+
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
+    hand = np.array([1.0, 0.5, 0.9])
+    opened = hand + np.array([0.1, 0.0, 0.1])
+    checks.located["hand"] = hand
+    checks.let_go = "cup"
+    checks.rig = SimpleNamespace(opened_at=opened)
+    lying = np.array([hand[0] + offset[0], hand[1] + offset[1], 0.0])
+    checks._place_of = lambda obj, camera: (lying, lying)
+    view = SimpleNamespace(objects={"cup": SimpleNamespace(prob=0.72)}, pose=None)
+    checks._turn_to = lambda point: True
+    checks._read_view = lambda atoms: SimpleNamespace(perception=view)
+    checks._map_values = lambda atoms, perception, read: read.update({a: 0.72 for a in atoms})
+    held = Atom("holding", ("person", "cup"))
+    values = {held: 1.0}
+    checks._look_below_the_hand_over([held], None, values)
+    assert values[held] == pytest.approx(0.28 if counts else 1.0)
+    nearest = min(np.linalg.norm(lying[:2] - opened[:2]), np.linalg.norm(lying[:2] - hand[:2]))
+    assert bool(nearest <= DROP_SPREAD) is counts
+
+
 def test_the_item_the_fingers_closed_on_is_the_one_held_and_then_the_one_handed_over(lab):
     from vexm_bt.vision.grasp import HOLDS
 
@@ -511,6 +540,9 @@ def _ahead(lab, distance: float, bearing: float):
 def _two_items(lab, cup_at, bottle_at, bottle_prob: float = 0.8):
     p = _perception_with(lab, "cup", (*cup_at, 0.0))
     p.objects.update(_perception_with(lab, "bottle", (*bottle_at, 0.0), prob=bottle_prob).objects)
+    for obj in p.objects.values():  # each box round its own points, as the detector draws it
+        u, v, _ = p.pose.project_points(obj.geometry.points)
+        obj.box = (float(u.min()), float(v.min()), float(u.max()), float(v.max()))
     return p
 
 

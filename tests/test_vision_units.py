@@ -718,3 +718,34 @@ def test_a_pixels_ray_meets_the_floor_where_back_projection_puts_it():
     assert pose.on_floor(160.0, 0.0) is None or pose.on_floor(160.0, 0.0)[2] == pytest.approx(0.0)
     level = pose_along_x()  # looking level: the upper half of the image never meets the floor
     assert level.on_floor(160.0, 60.0) is None and level.on_floor(160.0, 200.0) is not None
+
+
+def test_stable_boxes_keeps_every_track_of_the_classes_asked():
+    frames = [frame([[0, 0, 20, 20], [100, 100, 140, 140]], ["hand_empty", "hand_empty"], [0.9, 0.6]),
+              frame([[1, 0, 21, 20], [101, 100, 141, 140]], ["hand_empty", "hand_empty"], [0.8, 0.7])]
+    assert len(stable_boxes(frames)) == 1
+    both = stable_boxes(frames, every_track=("hand_empty",))
+    assert sorted(s.prob for s in both) == pytest.approx([0.65, 0.85])
+
+
+def _hand(cls: str, box, prob: float) -> StableBox:
+    return StableBox(cls, tuple(float(v) for v in box), prob, 0)
+
+
+@pytest.mark.parametrize("pixel, chosen", [(None, "raised"), ((75.0, 178.0, 0.5), "hanging"), ((250.0, 30.0, 0.5), "raised")])
+def test_the_taking_hand_is_the_one_at_the_gripper_else_the_one_held_up(pixel, chosen):
+    """The person has two hands and the stream one box per class: the hand that takes things is the one at the
+    robot's gripper where it is in view, else the one held out (raised; the other hangs at their side)."""
+    from vexm_bt.vision.geometry import CameraPose
+    from vexm_bt.vision.perception import the_taking_hand
+
+    pose = CameraPose(280.0, 280.0, 160.0, 120.0, np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 0, 1.0]))
+    raised, raised_holding = _hand("hand_empty", (140, 60, 160, 80), 0.7), _hand("hand_holding", (141, 61, 161, 81), 0.6)
+    hanging = _hand("hand_empty", (70, 170, 85, 190), 0.95)
+    cup = _hand("cup", (10, 10, 20, 20), 0.9)
+    out = the_taking_hand([cup, hanging, raised, raised_holding], pixel, pose)
+    hands = {s.box for s in out if s.cls.startswith("hand_")}
+    assert cup in out
+    assert hands == ({raised.box, raised_holding.box} if chosen == "raised" else {hanging.box})
+    unsure = _hand("hand_empty", (140, 10, 160, 30), 0.3)  # higher still, but unsure: not a hand to go to
+    assert {s.box for s in the_taking_hand([hanging, unsure], None, pose)} == {hanging.box}

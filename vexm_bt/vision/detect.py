@@ -14,7 +14,7 @@ One stable box per class: the language names each object once in a scene.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -100,8 +100,9 @@ def box_iou(a: Sequence[float], b: Sequence[float]) -> float:
     return inter / union if union > 0 else 0.0
 
 
-def stable_boxes(frames: Sequence[FrameDetections], iou: float = 0.5) -> list[StableBox]:
-    """Eq. 1 over a buffer of frames (see the module docstring for the reading)."""
+def stable_boxes(frames: Sequence[FrameDetections], iou: float = 0.5, every_track: Collection[str] = ()) -> list[StableBox]:
+    """Eq. 1 over a buffer of frames (see the module docstring for the reading): one box per class, its best
+    track's; every track of the classes in ``every_track`` (the person has two hands)."""
     if not frames:
         return []
     tracks: dict[str, list[dict]] = {}
@@ -119,6 +120,6 @@ def stable_boxes(frames: Sequence[FrameDetections], iou: float = 0.5) -> list[St
                 group.append({"box": box, "best": float(score), "frame": f, "per_frame": {f: float(score)}})
     out = []
     for cls, group in tracks.items():
-        best = max(group, key=lambda t: sum(t["per_frame"].values()))
-        out.append(StableBox(cls, best["box"], sum(best["per_frame"].values()) / len(frames), best["frame"]))
+        kept = group if cls in every_track else [max(group, key=lambda t: sum(t["per_frame"].values()))]
+        out += [StableBox(cls, t["box"], sum(t["per_frame"].values()) / len(frames), t["frame"]) for t in kept]
     return sorted(out, key=lambda s: -s.prob)

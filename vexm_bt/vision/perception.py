@@ -10,17 +10,20 @@ empty one is the person's hand that holds, the other being their left hand); ``d
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 
 import numpy as np
 
 from vexm_bt.vision.detect import FrameDetections, StableBox, box_iou, stable_boxes
 from vexm_bt.vision.geometry import CameraPose, ObjectGeometry, object_geometry
+from vexm_bt.vision.grasp import at_hand
 from vexm_bt.vision.segment import Segment, Segmenter, box_slice, saliency
 
 HANDS = {"robothand": ("robothand_empty", "robothand_holding"), "hand": ("hand_empty", "hand_holding")}
 OWN_HAND_MARGIN = 0.15  # of the box's size on each side: the arm's forward kinematics may put the grasp point at the edge
 HAND_SIZE = 0.11  # m: the robot hand's box at its depth (the median of the true boxes in random views)
+SAME_HAND = 0.3  # IoU from which an empty and a holding box are one hand (merge_hands)
 HAND_DEPTH, HAND_HIDDEN = 0.1, 0.5  # the hand is hidden where this share of its box reads nearer than it by this
 IGNORED = ("distractor",)
 
@@ -64,7 +67,7 @@ def merge_hands(stable: Sequence[StableBox]) -> list[tuple[str, StableBox, float
         if empty is None and holding is None:
             continue
         pe, ph = (empty.prob if empty else 0.0), (holding.prob if holding else 0.0)
-        if empty is not None and holding is not None and box_iou(empty.box, holding.box) >= 0.3:
+        if empty is not None and holding is not None and box_iou(empty.box, holding.box) >= SAME_HAND:
             # the two classes on one hand: one object, its probability adds up, the state is their share
             best = holding if ph > pe else empty
             out.append((hand, dataclasses.replace(best, prob=min(pe + ph, 1.0)), ph / (pe + ph)))
@@ -75,6 +78,46 @@ def merge_hands(stable: Sequence[StableBox]) -> list[tuple[str, StableBox, float
             best = empty or holding
             out.append((hand, best, ph / (pe + ph)))
     return out
+
+
+def the_taking_hand(stable: Sequence[StableBox], pixel: tuple[float, float, float] | None,
+                    pose: CameraPose) -> list[StableBox]:
+    """``stable`` with the person's hand boxes (every track of both classes) cut down to those of one hand, the one
+    that takes things: of the sure ones (p >= 0.5; else the likeliest), the one at the robot's gripper where the
+    arm puts it in view (``pixel``: its grasp point's pixel and depth), else the highest in the picture (held out,
+    it is raised; the other hangs at their side); with it, the other class's box on the same hand. The stream
+    kept the likelier track, and it was often the hanging hand: the robot's arm was sent to it seven times, and
+    the hand a screwdriver had just been given to was read free from it."""
+    person = [s for s in stable if s.cls in HANDS["hand"]]
+    rest = [s for s in stable if s.cls not in HANDS["hand"]]
+    if not person:
+        return rest
+    sure = [s for s in person if s.prob >= 0.5] or [max(person, key=lambda s: s.prob)]
+    at_gripper = [s for s in sure if pixel is not None and _near_gripper(s.box, pixel, pose)]
+    if at_gripper:
+        chosen = min(at_gripper, key=lambda s: math.dist(_centre(s.box), pixel[:2]))
+    else:
+        chosen = min(sure, key=lambda s: _centre(s.box)[1])
+    same: dict[str, StableBox] = {}
+    for s in person:
+        if (s is chosen or box_iou(s.box, chosen.box) >= SAME_HAND) and (s.cls not in same or s.prob > same[s.cls].prob):
+            same[s.cls] = s
+    same[chosen.cls] = chosen
+    return sorted(rest + list(same.values()), key=lambda s: -s.prob)
+
+
+def _centre(box: Sequence[float]) -> tuple[float, float]:
+    return 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
+
+
+def _near_gripper(box: Sequence[float], pixel: tuple[float, float, float], pose: CameraPose) -> bool:
+    """Whether a quarter of ``box`` lies in the crop region of the robot's hand at ``pixel`` (a HAND_SIZE square at
+    its depth, as the grasp classifier crops it)."""
+    u, v, d = pixel
+    if d <= 0:
+        return False
+    half = 0.5 * HAND_SIZE * pose.fx / d
+    return at_hand(box, (u - half, v - half, u + half, v + half))
 
 
 def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], depths: Sequence[np.ndarray], pose: CameraPose,
@@ -89,12 +132,12 @@ def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], dept
     arm says its hand holds nothing (fingers open, or closed all the way on nothing), whatever its crop shows
     (after a hand-over the crop sees the item in the person's hand beside the gripper and cannot tell whose hand
     it is in; after a slip it read the empty fingers as holding a spanner)."""
-    stable = stable_boxes(frames)
+    stable = stable_boxes(frames, every_track=HANDS["hand"])
     h, w = depths[0].shape
     saliencies: dict[int, np.ndarray] = {}
     objects = {}
-    hands = merge_hands(stable)
     pixel = pose.project(own_hand) if own_hand is not None else None
+    hands = merge_hands(the_taking_hand(stable, pixel, pose))
     if pixel is not None and not any(n == "robothand" and _box_holds(sb.box, pixel) for n, sb, _ in hands):
         # the robot has one hand and its arm says where: a robot-hand box elsewhere is something else, and where
         # the detector missed the hand in view its box is drawn around that pixel

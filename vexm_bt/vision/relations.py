@@ -257,12 +257,16 @@ def given_at_gripper(p) -> float | None:
     P(close) P(holds) P(empty) (P(empty) = 1 where the arm says its hand holds nothing). Whether the person's hand
     holds something is the more certain of the two that see it: the crop, and the hands detector's holding
     class on a person's hand it finds at the gripper (the crop read 0.29 on a hand the detector saw holding the
-    cup at 1.0)."""
+    cup at 1.0), and, where the arm says its own hand holds nothing, the crop's seeing an item between the fingers."""
     own = p.objects.get("robothand")
     crop = own.grasp if own is not None else None
     if crop is None or HOLDS not in crop or crop[CLOSE] < 0.5:
         return None
     holds = crop[HOLDS]
+    if own.arm_empty:
+        # the arm's hand holds nothing: an item the crop sees between the fingers is in the other hand there (the
+        # crop cannot tell whose hand holds it; it read a screwdriver at 0.98 just given, P(holds) under 0.05)
+        holds = max(holds, 1.0 - crop["empty"])
     person_hand = p.objects.get("hand")
     if person_hand is not None and person_hand.holding is not None and at_hand(person_hand.box, own.box):
         holds = max(holds, person_hand.prob * person_hand.holding)

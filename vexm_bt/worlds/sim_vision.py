@@ -77,6 +77,8 @@ NEAR_SLACK = 0.05  # m beyond the sensor's least range that an item without dept
 SUPPORT_BAND = 0.01  # m above a support within which an item's points are the support itself
 OFF_SUPPORT_SHARE = 0.2  # of an item's points that must lie above its support for those alone to place it
 BACKGROUND_GAP = 0.05  # m: segmented points this much deeper than the box's centre reads are what lies behind the item
+DROP_SPREAD = 0.45  # m: the farthest from below where it fell that a dropped item lies (measured: items tumbling from
+# 0.3-1.1 m above the floor came to rest with their middles at most 0.43 m from below where they fell, p99 0.40)
 DROP_REACH = 0.2  # m from where the fingers opened over a container that what they let go of lands (it tips, it rolls)
 MIN_LYING = 40  # depth pixels of something lying in a container's inside: a spanner at 1.3 m fills some 600
 STEEPEST_TOP_RAY = 0.75  # m of descent per m of the ray through an item's box's top edge beyond which the box's height is not used
@@ -197,7 +199,7 @@ class VisionChecks:
         prob, points = self._person_points(perception)
         if prob >= 0.5 and points:
             self.located["person"] = rig.to_world(points[0])
-            hand = perception.objects.get("hand")
+            hand = perception.objects.get("hand")  # the hand that takes things (perception.the_taking_hand)
             point = _point_towards(perception.pose, hand, points[0], PERSON_HAND) if hand is not None and hand.prob >= 0.5 else None
             if point is not None and float(np.hypot(*(point - points[0])[:2])) <= HAND_REACH:
                 self.located["hand"] = rig.to_world(point)
@@ -223,7 +225,8 @@ class VisionChecks:
             front = _box_centre_at(camera, obj.box, depth)
             return self.rig.to_world(front), self._half_depth_behind(obj.box, camera, front, depth)
         points = self._off_the_support(obj.geometry.points)
-        return self.rig.to_world(np.median(points, axis=0)), self._middle_height(obj.box, camera, _centre_behind(points, camera.eye))
+        middle = _at_box_bearing(camera, obj.box, _centre_behind(points, camera.eye))
+        return self.rig.to_world(np.median(points, axis=0)), self._middle_height(obj.box, camera, middle)
 
     def _footprint(self, name: str, perception) -> tuple[Rect, float] | None:
         """The floor rectangle a thing in view covers, and how sure that is: a fixed landmark's from the map (sure);
@@ -490,13 +493,26 @@ class VisionChecks:
         channel = self._read_view([on_floor])
         read: dict[Atom, float] = {}
         self._map_values([on_floor], channel.perception, read)
-        below = read.get(on_floor, 0.0)
+        below = read.get(on_floor, 0.0) if self._fell_there(channel.perception, opened_at, hand) else 0.0
         for atom in held:
             values[atom] = min(values[atom], 1.0 - below)
         if unsure_free:
             values[free] = max(values.get(free, 0.0), below)
             if below >= 0.5:
                 self.told.add(free)
+
+    def _fell_there(self, perception, opened_at, hand: np.ndarray | None) -> bool:
+        """Whether the item the fingers let go of, seen on the floor in ``perception``, lies where a fall from the
+        fingers or from the person's hand could have put it: within DROP_SPREAD of below either. True where nothing
+        says where it lies. A false "cup" seen at the picture's corner 0.47 m from below where the fingers opened
+        (0.57 m from the person's hand, who held the cup) had the hand-over read failed, and no plan was found."""
+        obj = None if perception is None else perception.objects.get(self.let_go)
+        placed = None if obj is None else self._place_of(obj, perception.pose)
+        if placed is None:
+            return True
+        middle = placed[1][:2]
+        sources = [np.asarray(opened_at, dtype=float)[:2]] + ([] if hand is None else [np.asarray(hand, dtype=float)[:2]])
+        return min(float(np.linalg.norm(middle - src)) for src in sources) <= DROP_SPREAD
 
     def _read_beyond_the_stream(self, atoms: Sequence[Atom], wanted: Sequence[Atom], check: Sequence[Atom], perception,
                                 values: dict[Atom, float]) -> None:
@@ -1078,6 +1094,24 @@ def _centre_behind(points: np.ndarray, eye) -> np.ndarray:
     side = 0.5 * float(np.percentile(across, 2) + np.percentile(across, 98))
     xy = depth * u + side * v
     return np.array([xy[0], xy[1], median[2]])
+
+
+def _at_box_bearing(pose: CameraPose, box, point: np.ndarray) -> np.ndarray:
+    """``point`` (base frame) turned about the eye to the bearing of the ray through ``box``'s centre, at the same
+    range and height. Across the line of sight the detector's box says where an item is better than its segmented
+    points, which lean to the part the segmentation kept (a hammer's head): items read from their stances and on
+    the floor, lab seeds 60-71 (96 items; bench/bench_item_middles.py), the hammer's middle 4.5 -> 2.0 cm
+    off on the table and shelf, 6.0 -> 4.7 cm on the floor; 8 -> 6 items off by more than 4.5 cm (a closing
+    grasp takes what lies within 5 cm)."""
+    eye = np.asarray(pose.eye, dtype=float)
+    ray = _box_centre_at(pose, box, 1.0) - eye
+    bearing = float(np.hypot(ray[0], ray[1]))
+    offset = np.asarray(point, dtype=float)[:2] - eye[:2]
+    reach = float(np.hypot(*offset))
+    if bearing < 1e-6 or reach < 1e-6:
+        return np.asarray(point, dtype=float)
+    xy = eye[:2] + reach * ray[:2] / bearing
+    return np.array([xy[0], xy[1], float(point[2])])
 
 
 def _box_centre_at(pose: CameraPose, box, depth: float) -> np.ndarray:
