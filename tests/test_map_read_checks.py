@@ -191,6 +191,25 @@ def test_an_item_seen_on_the_floor_far_from_where_it_could_have_fallen_is_not_th
     assert bool(nearest <= DROP_SPREAD) is counts
 
 
+@pytest.mark.parametrize("opened_off, holding, arm_open, taken", [(0.1, 1.0, True, 0.98), (0.1, 0.0, True, 0.0),
+                                                                 (0.8, 1.0, True, 0.0), (0.1, 1.0, False, 0.0)])
+def test_the_hand_the_fingers_opened_at_seen_holding_took_what_they_let_go_of(lab, opened_off, holding, arm_open, taken):
+    """The gripper drawn back after a hand-over left its crop no person's hand to read, and the cup in that hand was
+    read as a bottle; the hands detector saw the hand holding at 0.98. A hand-over needs the hand free: what it
+    holds now is what it was given. Not where the fingers opened elsewhere, nor while they still hold."""
+    from types import SimpleNamespace
+
+    checks = VisionChecks(SimCheckRig(lab), stream=None)
+    hand = np.array([1.0, 0.5, 1.1])
+    checks.located["hand"] = hand
+    checks.let_go = "cup"
+    checks.rig = SimpleNamespace(opened_at=hand + np.array([opened_off, 0.0, 0.0]))
+    view = SimpleNamespace(objects={"hand": SimpleNamespace(prob=0.98, holding=holding)})
+    arm = SimpleNamespace(holds_nothing=arm_open)
+    assert checks._taken_at_hand(view, arm) == pytest.approx(taken)
+    assert checks._taken_at_hand(SimpleNamespace(objects={}), arm) == 0.0  # the hand not in view: nothing said
+
+
 def test_the_item_the_fingers_closed_on_is_the_one_held_and_then_the_one_handed_over(lab):
     from vexm_bt.vision.grasp import HOLDS
 

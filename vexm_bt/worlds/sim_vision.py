@@ -685,7 +685,7 @@ class VisionChecks:
                                          (atom.predicate == "on" and atom.args[:1] == (item,))):
                     # a hand that holds is not free, and what it holds rests on nothing
                     values[atom] = min(values[atom], 1.0 - held)
-        still_there = self._let_go_still_there(perception, arm)
+        still_there = max(self._let_go_still_there(perception, arm), self._taken_at_hand(perception, arm))
         if still_there > 0.0:
             given, free = Atom("holding", ("person", self.let_go)), Atom("free", ("person", "hand"))
             if given in atoms:
@@ -701,6 +701,21 @@ class VisionChecks:
                 values[atom] = max(values.get(atom, 0.0), hand.prob * (1.0 - hand.grasp["empty"]))
             elif atom.predicate == "holding" and atom.args == ("person", self.let_go) and given is not None:
                 values[atom] = max(values.get(atom, 0.0), given)
+
+    def _taken_at_hand(self, perception, arm) -> float:
+        """p(the person's hand holds the item the fingers let go of) where they opened at that hand (within
+        LET_GO_AT_HAND of where it is seen now), the arm's hand open, and the hands detector sees that hand holding:
+        a hand-over needs the hand free, so what it holds now is what it was given. The gripper drawn back after a
+        hand-over left the crop no person's hand to read (P(close) 0.15), and the cup in it was read as a bottle;
+        the hand was seen holding at 0.98. A dropped item lies below (:meth:`_look_below_the_hand_over`)."""
+        opened_at, seen = self.rig.opened_at, self.located.get("hand")
+        hand = perception.objects.get("hand") if perception is not None else None
+        if (hand is None or hand.holding is None or opened_at is None or seen is None or self.let_go is None
+                or not arm.holds_nothing):
+            return 0.0
+        if float(np.linalg.norm(np.asarray(opened_at, dtype=float) - seen)) > LET_GO_AT_HAND:
+            return 0.0
+        return hand.prob * hand.holding
 
     def _let_go_still_there(self, perception, arm) -> float:
         """p(the item the fingers let go of) where it is seen still at the point where they opened, the arm's hand
