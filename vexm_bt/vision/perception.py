@@ -4,7 +4,9 @@ The detectors' class names become the language's objects here: the hands model's
 ``robothand_empty`` / ``robothand_holding`` are one object ``robothand`` whose holding
 probability is the share of the holding class in the two classes' stable probabilities when
 their boxes are the same hand (the person's ``hand`` alike; a holding hand seen apart from an
-empty one is the person's hand that holds, the other being their left hand); ``distractor`` boxes are drawn in mental maps but take part in no relation.
+empty one is the person's hand that holds, the other being their left hand). Of the person's two hands the
+stream keeps the one that takes things (:func:`the_taking_hand`). ``distractor`` boxes are drawn in mental maps but
+take part in no relation.
 """
 
 from __future__ import annotations
