@@ -88,8 +88,7 @@ def the_taking_hand(stable: Sequence[StableBox], pixel: tuple[float, float, floa
     that takes things: of the sure ones (p >= 0.5; else the likeliest), the one at the robot's gripper where the
     arm puts it in view (``pixel``: its grasp point's pixel and depth), else the highest in the picture (held out,
     it is raised; the other hangs at their side); with it, the other class's box on the same hand. The stream
-    kept the likelier track, and it was often the hanging hand: the robot's arm was sent to it seven times, and
-    the hand a screwdriver had just been given to was read free from it."""
+    kept the likelier track, and it was often the hanging hand: the robot's arm was sent to it seven times."""
     person = [s for s in stable if s.cls in HANDS["hand"]]
     rest = [s for s in stable if s.cls not in HANDS["hand"]]
     if not person:

@@ -704,7 +704,7 @@ class VisionChecks:
 
     def _taken_at_hand(self, perception, arm) -> float:
         """p(the person's hand holds the item the fingers let go of) where they opened at that hand (within
-        LET_GO_AT_HAND of where it is seen now), the arm's hand open, and the hands detector sees that hand holding:
+        LET_GO_AT_HAND of where it was last located), the arm's hand open, and the hands detector sees it holding:
         a hand-over needs the hand free, so what it holds now is what it was given. The gripper drawn back after a
         hand-over left the crop no person's hand to read (P(close) 0.15), and the cup in it was read as a bottle;
         the hand was seen holding at 0.98. A dropped item lies below (:meth:`_look_below_the_hand_over`)."""
