@@ -8,7 +8,8 @@ Our reading: detections of one class in different frames of the buffer that over
 are one object; its probability p(ob | phi) is its class's softmax summed over the L frames
 (0 for a frame that missed it) divided by L, so an object seen in only some frames is less
 certain; its stable box is the box of the frame where its softmax was highest (the argmax).
-One stable box per class: the language names each object once in a scene.
+One stable box per class: the language names each object once in a scene (every track of the classes
+asked for: the person's two hands, of which perception keeps the one that takes things).
 """
 
 from __future__ import annotations

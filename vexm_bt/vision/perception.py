@@ -99,11 +99,10 @@ def the_taking_hand(stable: Sequence[StableBox], pixel: tuple[float, float, floa
         chosen = min(at_gripper, key=lambda s: math.dist(_centre(s.box), pixel[:2]))
     else:
         chosen = min(sure, key=lambda s: _centre(s.box)[1])
-    same: dict[str, StableBox] = {}
+    same = {chosen.cls: chosen}  # and the likeliest box of the other class on the same hand
     for s in person:
-        if (s is chosen or box_iou(s.box, chosen.box) >= SAME_HAND) and (s.cls not in same or s.prob > same[s.cls].prob):
+        if s.cls != chosen.cls and box_iou(s.box, chosen.box) >= SAME_HAND and (s.cls not in same or s.prob > same[s.cls].prob):
             same[s.cls] = s
-    same[chosen.cls] = chosen
     return sorted(rest + list(same.values()), key=lambda s: -s.prob)
 
 

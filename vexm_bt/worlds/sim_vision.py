@@ -484,8 +484,7 @@ class VisionChecks:
                 and (expected is None or expected[k]) and values.get(a, 0.0) >= 0.5]
         free = Atom("free", ("person", "hand"))
         hand = self.located.get("hand")
-        at_hand = hand is not None and float(np.linalg.norm(np.asarray(opened_at) - hand)) <= LET_GO_AT_HAND
-        unsure_free = free in atoms and at_hand and values.get(free, 0.0) < 0.5
+        unsure_free = free in atoms and self._opened_at_hand() and values.get(free, 0.0) < 0.5
         if not held and not unsure_free:
             return
         self._turn_to(np.array([opened_at[0], opened_at[1], 0.0]))
@@ -685,13 +684,13 @@ class VisionChecks:
                                          (atom.predicate == "on" and atom.args[:1] == (item,))):
                     # a hand that holds is not free, and what it holds rests on nothing
                     values[atom] = min(values[atom], 1.0 - held)
-        still_there = max(self._let_go_still_there(perception, arm), self._taken_at_hand(perception, arm))
-        if still_there > 0.0:
+        taken = max(self._let_go_still_there(perception, arm), self._taken_at_hand(perception, arm))
+        if taken > 0.0:
             given, free = Atom("holding", ("person", self.let_go)), Atom("free", ("person", "hand"))
             if given in atoms:
-                values[given] = max(values.get(given, 0.0), still_there)
+                values[given] = max(values.get(given, 0.0), taken)
             if free in atoms and free in values:
-                values[free] = min(values[free], 1.0 - still_there)  # a hand that holds is not free
+                values[free] = min(values[free], 1.0 - taken)  # a hand that holds is not free
         hand = perception.objects.get("robothand") if perception is not None else None
         if hand is None or hand.grasp is None:
             return
@@ -708,14 +707,16 @@ class VisionChecks:
         a hand-over needs the hand free, so what it holds now is what it was given. The gripper drawn back after a
         hand-over left the crop no person's hand to read (P(close) 0.15), and the cup in it was read as a bottle;
         the hand was seen holding at 0.98. A dropped item lies below (:meth:`_look_below_the_hand_over`)."""
-        opened_at, seen = self.rig.opened_at, self.located.get("hand")
         hand = perception.objects.get("hand") if perception is not None else None
-        if (hand is None or hand.holding is None or opened_at is None or seen is None or self.let_go is None
-                or not arm.holds_nothing):
-            return 0.0
-        if float(np.linalg.norm(np.asarray(opened_at, dtype=float) - seen)) > LET_GO_AT_HAND:
+        if hand is None or hand.holding is None or self.let_go is None or not arm.holds_nothing or not self._opened_at_hand():
             return 0.0
         return hand.prob * hand.holding
+
+    def _opened_at_hand(self) -> bool:
+        """Whether the fingers last opened within LET_GO_AT_HAND of where the person's hand was last located."""
+        opened_at, hand = self.rig.opened_at, self.located.get("hand")
+        return (opened_at is not None and hand is not None
+                and float(np.linalg.norm(np.asarray(opened_at, dtype=float) - hand)) <= LET_GO_AT_HAND)
 
     def _let_go_still_there(self, perception, arm) -> float:
         """p(the item the fingers let go of) where it is seen still at the point where they opened, the arm's hand
