@@ -633,17 +633,23 @@ class _EmptyHandArm(FakeArm):
         return ArmState(self.joints, self.closed, closure=1.0 if self.closed else 0.0)
 
 
+def _grasp_aims(world, item: str, where: str, times: int) -> list[np.ndarray]:
+    """Where each of ``times`` grasps in a row aimed (world points of the reach that closes the hand)."""
+    arm = world.rig.devices.arm
+    aims = []
+    for _ in range(times):
+        arm.commands.clear()
+        assert run(world.start(step("grasp", "robot", "robothand", item, where))) is GoalStatus.SUCCEEDED
+        reach = [c[1] for c in arm.commands if c[0] == "joints"][1]
+        aims.append(np.array(_tcp(world, body.from_jaco(reach))))
+    return aims
+
+
 def test_a_top_grasp_that_closed_on_nothing_aims_lower_next_time():
     tall = (-0.3, 0.8, 0.85)  # read 20 cm tall on the table
     atoms = ["(on cup table)", "(found robot cup)", "(free robot robothand)"]
     world, _ = make(pose=TABLE_STANCE, atoms=atoms, poses={"cup": tall}, arm=_EmptyHandArm())
-    arm = world.rig.devices.arm
-    heights = []
-    for _ in range(5):
-        arm.commands.clear()
-        assert run(world.start(step("grasp", "robot", "robothand", "cup", "table"))) is GoalStatus.SUCCEEDED
-        reach = [c[1] for c in arm.commands if c[0] == "joints"][1]
-        heights.append(round(float(_tcp(world, body.from_jaco(reach))[2]), 3))
+    heights = [round(float(aim[2]), 3) for aim in _grasp_aims(world, "cup", "table", 5)]
     # first where its top was read, then 4 cm lower for each miss there, never below 2 cm above the table
     assert heights == pytest.approx([0.91, 0.87, 0.83, 0.79, 0.77], abs=1e-3)
     assert len(world.robot.memory.missed["cup"]) == 5
@@ -703,3 +709,18 @@ def test_a_repairs_look_takes_the_robots_own_hand_from_the_arm_in_view_or_not():
     assert free not in world.vision.perceive_about(["cup"])  # a look about the cup alone says nothing of the hand
     arm.state = lambda: ArmState(arm.joints, True, closure=0.4)  # the fingers stopped on an item: no word of a free hand
     assert free not in world.vision.perceive_about(["robot", "cup"])
+
+
+def test_raise_arm_goes_round_to_the_front_of_a_person_seen_from_behind_and_reaches_where_their_hand_would_be():
+    """The hand held out not seen (the perception's hand is the person's body) and the hand hanging at their left
+    side saying they face away: the robot goes round to their front and reaches where their right hand held out
+    to take something is."""
+    person = [1.5, -1.2, 0.9]
+    world, _ = make(pose=(1.5, -0.3, -math.pi / 2), atoms=["(holding robot cup)"],
+                    poses={"person": person, "hand": person, "hanging hand": [1.74, -1.2, 0.8]})  # they face -y
+    h = world.start(step("raise-arm", "robot", "robothand", "person", "hand"))
+    assert run(h) is GoalStatus.SUCCEEDED, h.reason
+    x, y, yaw = world.robot.pose()
+    assert y < -1.2 - 0.5 and math.cos(yaw - math.pi / 2) > 0.9  # before them, facing them
+    q = body.from_jaco(world.rig.devices.arm.joints)
+    assert float(np.linalg.norm(np.array(_tcp(world, q)) - [1.26, -1.55, 1.1])) < 0.12

@@ -13,9 +13,15 @@ import numpy as np
 
 from vexm_bt.atoms import Atom
 from vexm_bt.robot.lab_map import LabMap, Landmark, PersonPlace, person_approach
+from vexm_bt.robot.plane import wrap
 from vexm_bt.robot.truth import TruthFeed
 
 LOCALIZE_RANGE = 3.0  # m: the person detector's range
+HAND_REACH = 0.8  # m from where a person stands that their hand can be
+HAND_AHEAD = 0.35  # m before a person's body that a hand held out to take something is (the lab's person: 0.33)
+HAND_ASIDE = 0.24  # m to their right, likewise (the lab's person: their shoulder's 0.24)
+HAND_HEIGHT = 1.1  # m up, likewise (the lab's person: 1.12)
+SAME_PLACE = 0.5  # m: a person seen this near where they were last seen still stands there
 NOT_ITEMS = ("person", "hand", "person_hand", "robothand", "robot")  # poses a truth topic gives that are not items
 
 
@@ -72,6 +78,7 @@ class Poses:
         self.map = lab_map
         self.perception = perception or Perception()
         self.person_seen: tuple[float, float, float] | None = lab_map.person.pose if lab_map.person else None
+        self.facing_seen = False  # whether a hand of theirs said the way the person faces when they were last seen
 
     # ------------------------------------------------------------ landmarks
     def landmark(self, name: str) -> Landmark | None:
@@ -107,16 +114,29 @@ class Poses:
             return False
         if robot_xy is not None and math.dist(robot_xy, (float(p[0]), float(p[1]))) > reach:
             return False
-        yaw = self._person_yaw(p)
+        yaw, self.facing_seen = self._person_yaw(p, robot_xy)
         self.person_seen = (float(p[0]), float(p[1]), yaw)
         return True
 
-    def _person_yaw(self, p: np.ndarray) -> float:
-        """The way the person faces: towards their hand (held out in front) when seen, else as last known."""
+    def _person_yaw(self, p: np.ndarray, robot_xy: tuple[float, float] | None) -> tuple[float, bool]:
+        """The way the person faces, and whether a hand of theirs said it: towards their hand held out in front
+        when seen; else a quarter turn clockwise from the hand hanging at their side (the lab's person takes things
+        with their right hand, the left hangs). Else as last known where they stand where they were last seen, and
+        towards the robot where they stand elsewhere (the way they faced at the place they walked off from says
+        nothing of this one). Seen from behind, the hand held out is hidden by their body and the hanging one is
+        all there is: facing it, the robot went round to their side and raised its arm to it (bring 9822, 9828)."""
         hand = self.perception.pose("hand")
-        if hand is not None and math.dist(hand[:2], p[:2]) > 0.05:
-            return math.atan2(hand[1] - p[1], hand[0] - p[0])
-        return self.person_seen[2] if self.person_seen else 0.0
+        if hand is not None and 0.05 < math.dist(hand[:2], p[:2]) <= HAND_REACH:
+            return math.atan2(hand[1] - p[1], hand[0] - p[0]), True
+        hanging = self.perception.pose("hanging hand")
+        if hanging is not None and 0.05 < math.dist(hanging[:2], p[:2]) <= HAND_REACH:
+            return wrap(math.atan2(hanging[1] - p[1], hanging[0] - p[0]) - math.pi / 2), True
+        last = self.person_seen
+        if last is not None and (robot_xy is None or math.dist(last[:2], p[:2]) <= SAME_PLACE):
+            return last[2], False
+        if robot_xy is not None:
+            return math.atan2(robot_xy[1] - p[1], robot_xy[0] - p[0]), False
+        return 0.0, False
 
     def person_approach(self) -> tuple[float, float, float] | None:
         place = self.person()
@@ -127,7 +147,22 @@ class Poses:
         return person_approach(place.pose, place.half)
 
     def person_hand(self) -> np.ndarray | None:
-        return self.perception.pose("hand")
+        """The person's hand held out, where perception has it; else, where a hand of theirs said the way they face,
+        where their right hand held out to take something would be (HAND_AHEAD before them, HAND_ASIDE to their
+        right, at HAND_HEIGHT: the lab's person takes things with their right hand); else where the
+        person is (a perception of the person without their hand gives their body's place), or None. From 0.85 m
+        before a person the stream saw only the hand hanging at their side, and ten raise-arms aimed at their body
+        (bring 9822); at their hand, the hand is seen at the gripper and the next raise-arm aims there."""
+        if self.person_hand_seen() or not self.facing_seen or self.person_seen is None:
+            return self.perception.pose("hand")
+        x, y, facing = self.person_seen
+        c, s = math.cos(facing), math.sin(facing)
+        return np.array([x + HAND_AHEAD * c + HAND_ASIDE * s, y + HAND_AHEAD * s - HAND_ASIDE * c, HAND_HEIGHT])
+
+    def person_hand_seen(self) -> bool:
+        """Whether perception has the person's hand held out apart from the person themselves."""
+        hand, person = self.perception.pose("hand"), self.perception.pose("person")
+        return hand is not None and (person is None or math.dist(hand[:2], person[:2]) > 0.05)
 
     # ------------------------------------------------------------ items
     def item(self, name: str, on: str | None = None) -> np.ndarray | None:

@@ -59,6 +59,7 @@ LID_OPEN = math.radians(110)
 DOOR_OPEN = math.radians(90)
 SPOT_CLEARANCE = 0.12  # m between a spot and another item's centre
 TILT_DROP = 0.06  # m: the extra height a thing taken from the front is let go from a hand pointing down
+IN_FRONT_COS = 0.5  # the robot stands before a person within 60 degrees of the way they face
 EDGE_DWELL_S = 1.5  # s the hand holds a lid's or door's edge before carrying it round (an emulated lid swings meanwhile)
 
 
@@ -378,6 +379,26 @@ def _raise_arm(r: Robot, a: dict) -> list[Phase]:
     def hand():
         return r.poses.person_hand()
 
+    def round_to_front():
+        # their hand held out not seen: the robot is behind or beside them, by the way they face where the hand
+        # hanging at their side says it, else by that hand too being out of sight (it faces their back). It goes
+        # round to their front, where the hand held out is. Seen from behind, the robot had raised its arm at their
+        # back and searched for the hand until the task failed (bring 9822).
+        x, y, _ = r.pose()
+        poses = r.poses
+        poses.see_person((x, y))
+        place = poses.person()
+        if place is None or poses.person_hand_seen():
+            return None
+        px, py, facing = place.pose
+        if not poses.facing_seen:
+            facing = math.atan2(py - y, px - x)
+            poses.person_seen = (px, py, facing)
+        if math.cos(math.atan2(y - py, x - px) - facing) >= IN_FRONT_COS:
+            return None
+        pose = poses.person_approach()
+        return r.go_to(pose, "round to the person's front") if pose is not None else None
+
     def target():
         h = hand()
         if h is None:
@@ -392,7 +413,7 @@ def _raise_arm(r: Robot, a: dict) -> list[Phase]:
             return None
         pose = r.pose_to_reach(t, FRONT_PITCHES)
         return r.go_to(pose, "step closer to the hand") if pose is not None else None
-    return [r.look_at(hand), closer, r.reach(target, FRONT_PITCHES, clamp=True, name="raise arm")]
+    return [round_to_front, r.look_at(hand), closer, r.reach(target, FRONT_PITCHES, clamp=True, name="raise arm")]
 
 
 def _lower_arm(r: Robot, a: dict) -> list[Phase]:

@@ -66,6 +66,9 @@ class VisualStream:
         # whether the arm says its hand holds nothing now (fingers open, or closed all the way), or None: set by a
         # world whose robot reads its fingers
         self.own_hand_empty: Callable[[], bool] | None = None
+        # what a world with a map of the lab takes out of a perception (what is seen where the map says it cannot be),
+        # or None: set by such a world
+        self.vet: Callable[[Perception], Perception] | None = None
 
     def reset(self) -> None:
         """A new execution state: the old frames no longer show the world."""
@@ -92,7 +95,8 @@ class VisualStream:
         dets, rgbs, depths = zip(*self.frames)
         hand = self.own_hand() if self.own_hand is not None else None
         hand_empty = self.own_hand_empty() if self.own_hand_empty is not None else False
-        return perceive(dets, rgbs, depths, self.pose, self.segmenter, self.grasp, hand, hand_empty)
+        perception = perceive(dets, rgbs, depths, self.pose, self.segmenter, self.grasp, hand, hand_empty)
+        return self.vet(perception) if self.vet is not None else perception
 
     def open_channel(self, u: Iterable[Atom]) -> Channel:
         """V for the atoms ``u`` from the frames in the buffer."""

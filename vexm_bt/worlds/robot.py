@@ -45,7 +45,8 @@ STATIC = (Atom("hashand", ("robot", "robothand")), Atom("hashand", ("person", "h
 
 class SeenPerception(Perception):
     """Where the vision checks last saw each thing (world points): the items' middles, the person and the person's
-    hand (their body's place where the hand was not seen); no atoms (those are the checks' business)."""
+    hand held out (their body's place where it was not seen), the hand hanging at their side; no atoms (those are
+    the checks' business)."""
 
     def __init__(self, checks):
         self.checks = checks
@@ -54,6 +55,8 @@ class SeenPerception(Perception):
         c = self.checks
         if name in ("person", "hand"):
             return c.located.get(name, c.located.get("person"))
+        if name == "hanging hand":
+            return c.located.get(name)
         return c.centres.get(name, c.seen.get(name))  # an item's middle: where a grasp aims
 
     def sightings(self, name: str) -> list:

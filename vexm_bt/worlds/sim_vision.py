@@ -21,6 +21,7 @@ robot's map, its odometry, its arm and what the stream saw).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Collection, Sequence
@@ -46,6 +47,7 @@ from vexm_bt.robot.map_reads import (
 )
 from vexm_bt.robot.opening_read import open_probability
 from vexm_bt.robot.plane import Rect
+from vexm_bt.robot.poses import HAND_REACH
 from vexm_bt.robot.xtion import XTION
 from vexm_bt.vision.geometry import CameraPose
 from vexm_bt.vision.grasp import at_hand
@@ -67,10 +69,14 @@ PERSON_TALLEST = 2.0  # m: a person filling the image's height is within PERSON_
 EDGE_SLACK = 3.0  # px: a box edge this near the image's edge is cut by it (the detector's boxes are regressed)
 PERSON_FRONT = 0.04  # m the person's footprint reaches before the body the depth reads (the map's half depth 0.16 m, the
 # torso's 0.12 m; their shoes reach 0.15 m)
+PERSON_CLEAR = 0.08  # m: the least a person's front or feet (what the depth reads of them) stand off a wall or a piece
+# of furniture (their torso is 0.24 m deep, their shoes reach 0.15 m before it)
+UNREAD_SLACK = 0.3  # m within the sensor's far limit where a body stands that the depth must read
 PERSON_HAND = 0.07  # m: the width of a hand, so that a hand's box this wide at the sensor's far limit is none
 FLAT = 0.035  # m: an item whose points rise less than this lies flat, its whole top in view
 CENTRE_SHIFT = 0.06  # m: the most an item's middle lies behind the median of the surface seen (half a large item)
-HAND_REACH = 0.8  # m from where a person stands that their hand can be
+HAND_HELD_OUT = 0.95  # m up: a hand held out to take something is raised (seen at 1.1 m); one hanging at the side
+# is lower (seen at 0.7-0.8 m) and says only which way the person faces
 ITEM_WIDTH = 0.04  # m: the least width of a held item (a screwdriver's handle), likewise
 NO_DEPTH = 0.5  # the share of a box's centre without depth from which the object is nearer than the sensor reads
 NEAR_SLACK = 0.05  # m beyond the sensor's least range that an item without depth may still lie
@@ -98,7 +104,7 @@ class VisionChecks:
     """The stream over a robot's camera: ``rig`` is a check rig (vexm_bt/worlds/check_rig.py), the simulated lab's
     or a robot's."""
 
-    def __init__(self, rig, stream: VisualStream):
+    def __init__(self, rig, stream: VisualStream, vet_stream: bool = True):
         self.rig = rig
         self.stream = stream
         self.last: Channel | None = None
@@ -126,6 +132,8 @@ class VisionChecks:
         if stream is not None and hasattr(rig, "own_hand"):  # the arm's joints say where the robot's own hand is (its kinematics)
             stream.own_hand = rig.own_hand
             stream.own_hand_empty = lambda: rig.arm_state().holds_nothing  # and its fingers whether it holds nothing
+        if stream is not None and vet_stream:  # what the stream perceives goes through the map (:meth:`vet`)
+            stream.vet = self.vet
 
     def _write_map(self, tag: str) -> None:
         """A mental map of the last channel: written for failing checks and search steps, the moments worth seeing."""
@@ -202,7 +210,12 @@ class VisionChecks:
             hand = perception.objects.get("hand")  # the hand that takes things (perception.the_taking_hand)
             point = _point_towards(perception.pose, hand, points[0], PERSON_HAND) if hand is not None and hand.prob >= 0.5 else None
             if point is not None and float(np.hypot(*(point - points[0])[:2])) <= HAND_REACH:
-                self.located["hand"] = rig.to_world(point)
+                point = rig.to_world(point)
+                self.located["hand" if point[2] >= HAND_HELD_OUT else "hanging hand"] = point
+            person = self.located["person"]  # a hand seen before they walked off is not where they are now
+            for name in ("hand", "hanging hand"):
+                if name in self.located and float(np.hypot(*(self.located[name] - person)[:2])) > HAND_REACH:
+                    del self.located[name]
         self.located_at = time.monotonic()
 
     def _place_of(self, obj, camera: CameraPose) -> tuple[np.ndarray, np.ndarray] | None:
@@ -731,6 +744,39 @@ class VisionChecks:
         point = _point_towards(perception.pose, obj, target, ITEM_WIDTH)
         return obj.prob if point is not None and float(np.linalg.norm(point - target)) <= place.HANDS_CLOSE else 0.0
 
+    def vet(self, perception):
+        """``perception`` without its person where the surest reading of where they stand (:meth:`_person_points`:
+        the depth at their box's centre, else where its bottom meets the floor) is where no one can
+        (:meth:`_no_one_stands`). The person detector saw a person at 0.54 over a shelf and at 0.61 over half a
+        wall (fault-started searches on lab seeds 3000 and 3002 took them for the person found), and the robot
+        drove to the wall where such a person was read (bring 9822). The box over the shelf reached the floor
+        0.4 m before it: where the feet would be says less than the depth the body is read at. Nor is it a person
+        where the depth reads nothing at their box's centre (not one that fills the image's height) and the feet
+        stand well within the sensor's range (a box over a far wall, its feet 2.75 m off: seed 3002)."""
+        prob, body, feet = self._person_readings(perception)
+        if prob == 0.0:
+            return perception
+        unread = body is None and perception.objects["person"].centre_depth[1] >= NO_DEPTH
+        if body is not None:
+            misplaced = self._no_one_stands(self.rig.to_world(body))
+        elif feet is not None:
+            near = float(np.hypot(*(feet - perception.pose.eye)[:2])) <= DEPTH_RANGE[1] - UNREAD_SLACK
+            misplaced = (unread and near) or self._no_one_stands(self.rig.to_world(feet))
+        else:
+            misplaced = False
+        if not misplaced:
+            return perception
+        objects = {name: obj for name, obj in perception.objects.items() if name != "person"}
+        return dataclasses.replace(perception, objects=objects, pair_cache={})
+
+    def _no_one_stands(self, point) -> bool:
+        """Whether a world point is one no person's front can be at: within PERSON_CLEAR of the room's walls or
+        beyond, or of a fixed landmark's footprint or in it."""
+        x, y = float(point[0]), float(point[1])
+        if self.map.has("floor") and not any(s.rect.contains(x, y, -PERSON_CLEAR) for s in self.map.supports("floor")):
+            return True
+        return any(rect.contains(x, y, PERSON_CLEAR) for rect in self.footprints.values())
+
     @classmethod
     def _person_points(cls, perception) -> tuple[float, list[np.ndarray]]:
         """p(person) and where the person is (base-frame points), the surest first (none: not seen): the body's
@@ -1143,8 +1189,10 @@ def view_reader(stream: VisualStream):
     from vexm_bt.worlds.check_rig import ViewCheckRig
 
     def reader(view, perception, atoms: Sequence[Atom], values: dict[Atom, float]) -> dict[Atom, float]:
-        out = dict(values)
-        VisionChecks(ViewCheckRig(view.layout, view.robot_pose), stream).read_one_view(atoms, perception, out)
+        checks = VisionChecks(ViewCheckRig(view.layout, view.robot_pose), stream, vet_stream=False)
+        vetted = checks.vet(perception)  # as the stream of a check hands it over (the networks' own score is of it raw)
+        out = dict(values) if vetted is perception else stream.relations.probabilities(atoms, vetted)
+        checks.read_one_view(atoms, vetted, out)
         return out
 
     return reader
