@@ -655,6 +655,28 @@ def test_a_top_grasp_that_closed_on_nothing_aims_lower_next_time():
     assert len(world.robot.memory.missed["cup"]) == 5
 
 
+def test_grasps_from_the_floor_at_their_lowest_aim_probe_round_the_reading_after_each_miss():
+    """A screwdriver read beyond its middle (cut off by the picture's edge): at the lowest aim, grasps after a miss
+    go MISS_PROBE nearer the robot, then beyond, then to either side."""
+    from vexm_bt.robot.skills import MISS_PROBE
+
+    lying = (1.5, -1.0, 0.02)  # flat on the open floor
+    atoms = ["(on screwdriver floor)", "(found robot screwdriver)", "(free robot robothand)"]
+    world, _ = make(pose=(0.9, -1.0, 0.0), atoms=atoms, poses={"screwdriver": lying}, arm=_EmptyHandArm())
+    aims = _grasp_aims(world, "screwdriver", "floor", 6)
+    lowest = min(float(a[2]) for a in aims)
+    at_lowest = [k for k, a in enumerate(aims) if float(a[2]) <= lowest + 1e-3]
+    first = at_lowest[0]
+    assert len(at_lowest) >= 4 and at_lowest == list(range(first, 6))
+    base = aims[first][:2]
+    ahead = base - np.array(body.to_world(world.robot.pose(), body.SHOULDER))[:2]
+    ahead /= np.linalg.norm(ahead)
+    side = np.array([-ahead[1], ahead[0]])
+    expected = [base - MISS_PROBE * ahead, base + MISS_PROBE * ahead, base + MISS_PROBE * side]
+    for aim, want in zip(aims[first + 1:first + 4], expected):
+        assert aim[:2] == pytest.approx(want, abs=0.01)
+
+
 def test_raise_arm_steps_closer_when_the_hand_is_beyond_reach():
     hand = [1.45, -1.45, 1.0]
     world, _ = make(pose=(1.5, -2.6, math.pi / 2), atoms=["(holding robot cup)"], poses={"person": [1.5, -1.2, 0.9], "hand": hand})

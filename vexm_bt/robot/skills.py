@@ -55,6 +55,9 @@ SETTLE_S = 0.6  # s for a released thing to come to rest
 MISS_SAME = 0.05  # m across within which a top grasp aims where an earlier one closed on nothing
 MISS_LOWER = 0.04  # m lower each such grasp goes
 MISS_ABOVE_BOTTOM = 0.02  # m above the item's bottom the fingers still close
+MISS_PROBE = 0.035  # m off the reading that grasps at the lowest aim go after a miss there (a closing hand takes
+# what lies within 5 cm: probes this far cover a reading up to 8 cm off)
+MISS_PROBES = ((-1.0, 0.0), (1.0, 0.0), (0.0, 1.0), (0.0, -1.0))  # (along the line from the robot, across it)
 LID_OPEN = math.radians(110)
 DOOR_OPEN = math.radians(90)
 SPOT_CLEARANCE = 0.12  # m between a spot and another item's centre
@@ -503,7 +506,10 @@ def _pick(r: Robot, item: str, where: str) -> list[Phase]:
 def _below_misses(r: Robot, item: str, grip: np.ndarray, where: str | None = None) -> np.ndarray:
     """A top grasp aimed where earlier ones at the item closed on nothing goes MISS_LOWER lower for each (never below
     the lowest grip or the item's bottom): the top of a thing seen from above reads high (a spray bottle standing
-    on the floor read 4 cm tall, and its grasp, aimed 8 cm above it, closed on air ten times on the same reading)."""
+    on the floor read 4 cm tall, and its grasp, aimed 8 cm above it, closed on air ten times on the same reading).
+    Once at that lowest, the miss was across, and each grasp after aims MISS_PROBE off the reading, nearer the robot
+    first (MISS_PROBES): an item cut off by the picture's bottom edge shows only its far part, and a screwdriver on
+    the floor read 5.5 cm beyond its middle had ten grasps close on air at the same lowest aim (put-away 9810)."""
     misses = [m for m in r.memory.missed.get(item, ()) if math.hypot(*(m[:2] - grip[:2])) <= MISS_SAME]
     if not misses:
         return grip
@@ -511,7 +517,16 @@ def _below_misses(r: Robot, item: str, grip: np.ndarray, where: str | None = Non
     bottom = ext[1] if not isinstance(ext, str) else 0.0
     lowest = max(r.lowest_grip(), bottom + MISS_ABOVE_BOTTOM)
     z = min(float(grip[2]), min(float(m[2]) for m in misses) - MISS_LOWER)
-    return np.array([grip[0], grip[1], max(z, lowest)])
+    if z > lowest:
+        return np.array([grip[0], grip[1], z])
+    at_lowest = sum(float(m[2]) <= lowest + 1e-3 for m in misses)
+    if at_lowest == 0:
+        return np.array([grip[0], grip[1], lowest])
+    along, across = MISS_PROBES[(at_lowest - 1) % len(MISS_PROBES)]
+    ahead = r.towards(grip)
+    side = np.array([-ahead[1], ahead[0], 0.0])
+    shift = MISS_PROBE * (along * ahead + across * side)
+    return np.array([grip[0] + shift[0], grip[1] + shift[1], lowest])
 
 
 def _retract(r: Robot) -> Phase:
