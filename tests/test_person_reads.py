@@ -18,7 +18,7 @@ from vexm_bt.robot.poses import Perception as PosePerception
 from vexm_bt.vision.geometry import CameraPose, ObjectGeometry
 from vexm_bt.vision.perception import PerceivedObject, Perception
 from vexm_bt.worlds.check_rig import CheckMap
-from vexm_bt.worlds.sim_vision import HAND_HELD_OUT, VisionChecks
+from vexm_bt.worlds.sim_vision import HAND_BEYOND, HAND_HELD_OUT, VisionChecks
 
 MAP = Path(__file__).parent / "fixtures" / "lab_map.yaml"
 BOX = (150.0, 90.0, 170.0, 150.0)  # centred on the image's centre: its centre's ray is the optical axis
@@ -151,3 +151,25 @@ def test_a_person_seen_away_from_where_they_were_with_no_hand_in_view_faces_the_
     still = Poses(load_map(MAP), _Seen({"person": np.array([last[0] + 0.2, last[1], 0.9])}))
     assert still.see_person(robot_xy=(last[0], last[1] - 1.5))
     assert still.person_seen[2] == pytest.approx(last[2])  # where they stood: as they faced there
+
+
+def test_a_hand_held_out_read_beyond_their_body_is_held_out_beyond_them():
+    """Seen from behind, beside their body, the hand held out reads beyond the body's depth: the robot is behind
+    them, and the hand is put past them on the line of sight (their front is away from the robot). Read at about
+    the body's depth, as from their side, it is their hand held out."""
+    checks = _checks()
+    pose = _camera(yaw=math.pi / 2)
+    for hand_y, key in [(2.1, "hand beyond"), (1.99, "hand"), (1.7, "hand")]:
+        checks.located.clear()
+        u, v, axial = _project(pose, (0.2, hand_y, HAND_HELD_OUT + 0.15))
+        checks._remember(_person(pose, (2.0, 0.0), hand=((u - 4.0, v - 4.0, u + 4.0, v + 4.0), axial)))
+        assert set(checks.located) == {"person", key}
+    assert checks.located["person"][:2] == pytest.approx([0.0, 2.0], abs=0.02)
+    checks.located.clear()
+    u, v, axial = _project(pose, (0.2, 2.1, HAND_HELD_OUT + 0.15))
+    checks._remember(_person(pose, (2.0, 0.0), hand=((u - 4.0, v - 4.0, u + 4.0, v + 4.0), axial)))
+    assert checks.located["hand beyond"][:2] == pytest.approx([0.0, 2.0 + HAND_BEYOND], abs=0.02)
+    poses = Poses(load_map(MAP), _Seen({"person": checks.located["person"], "hand": checks.located["person"],
+                                        "hand beyond": checks.located["hand beyond"]}))
+    assert poses.see_person() and poses.facing_seen
+    assert poses.person_seen[2] == pytest.approx(math.pi / 2, abs=0.02)  # they face away from the robot

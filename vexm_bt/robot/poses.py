@@ -120,14 +120,16 @@ class Poses:
 
     def _person_yaw(self, p: np.ndarray, robot_xy: tuple[float, float] | None) -> tuple[float, bool]:
         """The way the person faces, and whether a hand of theirs said it: towards their hand held out in front
-        when seen; else a quarter turn clockwise from the hand hanging at their side (the lab's person takes things
+        when seen (where it was seen beyond them, the robot behind them: see VisionChecks._locate_hand); else a
+        quarter turn clockwise from the hand hanging at their side (the lab's person takes things
         with their right hand, the left hangs). Else as last known where they stand where they were last seen, and
         towards the robot where they stand elsewhere (the way they faced at the place they walked off from says
         nothing of this one). Seen from behind, the hand held out is hidden by their body and the hanging one is
         all there is: facing it, the robot went round to their side and raised its arm to it (bring 9822, 9828)."""
-        hand = self.perception.pose("hand")
-        if hand is not None and 0.05 < math.dist(hand[:2], p[:2]) <= HAND_REACH:
-            return math.atan2(hand[1] - p[1], hand[0] - p[0]), True
+        for name in ("hand", "hand beyond"):
+            hand = self.perception.pose(name)
+            if hand is not None and 0.05 < math.dist(hand[:2], p[:2]) <= HAND_REACH:
+                return math.atan2(hand[1] - p[1], hand[0] - p[0]), True
         hanging = self.perception.pose("hanging hand")
         if hanging is not None and 0.05 < math.dist(hanging[:2], p[:2]) <= HAND_REACH:
             return wrap(math.atan2(hanging[1] - p[1], hanging[0] - p[0]) - math.pi / 2), True

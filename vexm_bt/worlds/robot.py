@@ -45,8 +45,8 @@ STATIC = (Atom("hashand", ("robot", "robothand")), Atom("hashand", ("person", "h
 
 class SeenPerception(Perception):
     """Where the vision checks last saw each thing (world points): the items' middles, the person and the person's
-    hand held out (their body's place where it was not seen), the hand hanging at their side; no atoms (those are
-    the checks' business)."""
+    hand held out (their body's place where it was not seen), that hand seen held out beyond them, the hand hanging
+    at their side; no atoms (those are the checks' business)."""
 
     def __init__(self, checks):
         self.checks = checks
@@ -55,7 +55,7 @@ class SeenPerception(Perception):
         c = self.checks
         if name in ("person", "hand"):
             return c.located.get(name, c.located.get("person"))
-        if name == "hanging hand":
+        if name in ("hand beyond", "hanging hand"):
             return c.located.get(name)
         return c.centres.get(name, c.seen.get(name))  # an item's middle: where a grasp aims
 

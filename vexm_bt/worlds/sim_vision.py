@@ -75,6 +75,10 @@ UNREAD_SLACK = 0.3  # m within the sensor's far limit where a body stands that t
 PERSON_HAND = 0.07  # m: the width of a hand, so that a hand's box this wide at the sensor's far limit is none
 FLAT = 0.035  # m: an item whose points rise less than this lies flat, its whole top in view
 CENTRE_SHIFT = 0.06  # m: the most an item's middle lies behind the median of the surface seen (half a large item)
+HAND_KEYS = ("hand", "hand beyond", "hanging hand")  # the person's hands in ``located`` (see _locate_hand)
+BEYOND_SLACK = 0.05  # m: a hand read this much further than the person's body is beyond them (seen from their side,
+# the hand held out read 2 cm nearer than the body: bring 9827)
+HAND_BEYOND = 0.3  # m past a person's body, away from the robot, that a hand held out beyond them is put
 HAND_HELD_OUT = 0.95  # m up: a hand held out to take something is raised (seen at 1.1 m); one hanging at the side
 # is lower (seen at 0.7-0.8 m) and says only which way the person faces
 ITEM_WIDTH = 0.04  # m: the least width of a held item (a screwdriver's handle), likewise
@@ -210,13 +214,34 @@ class VisionChecks:
             hand = perception.objects.get("hand")  # the hand that takes things (perception.the_taking_hand)
             point = _point_towards(perception.pose, hand, points[0], PERSON_HAND) if hand is not None and hand.prob >= 0.5 else None
             if point is not None and float(np.hypot(*(point - points[0])[:2])) <= HAND_REACH:
-                point = rig.to_world(point)
-                self.located["hand" if point[2] >= HAND_HELD_OUT else "hanging hand"] = point
+                self._locate_hand(perception.pose, hand, point, points[0])
             person = self.located["person"]  # a hand seen before they walked off is not where they are now
-            for name in ("hand", "hanging hand"):
+            for name in HAND_KEYS:
                 if name in self.located and float(np.hypot(*(self.located[name] - person)[:2])) > HAND_REACH:
                     del self.located[name]
         self.located_at = time.monotonic()
+
+    def _locate_hand(self, pose: CameraPose, hand, point: np.ndarray, person: np.ndarray) -> None:
+        """Where the person's hand seen at ``point`` (base frame; ``person``: where they are) goes in ``located``: below
+        HAND_HELD_OUT it is the hand hanging at their side; held out and read by the depth BEYOND_SLACK further than
+        their body, it is held out beyond them, the robot behind them, and "hand beyond" is a point HAND_BEYOND past them on
+        the line of sight; else it is their hand held out. Seen from behind, beside their body, the hand held out
+        read 0.11 m beyond the body's depth and 0.36 m from where it was, and ten raise-arms aimed there (bring
+        9828)."""
+        world = self.rig.to_world(point)
+        if world[2] < HAND_HELD_OUT:
+            self.located["hanging hand"] = world
+            return
+        reach = float(np.hypot(*(point - pose.eye)[:2]))
+        body = float(np.hypot(*(person - pose.eye)[:2]))
+        if hand.centre_depth[0] > 0 and reach >= body + BEYOND_SLACK:
+            away = (person - pose.eye)[:2] / max(body, 1e-9)
+            beyond = np.array([person[0] + HAND_BEYOND * away[0], person[1] + HAND_BEYOND * away[1], point[2]])
+            self.located["hand beyond"] = self.rig.to_world(beyond)
+            self.located.pop("hand", None)
+        else:
+            self.located["hand"] = world
+            self.located.pop("hand beyond", None)
 
     def _place_of(self, obj, camera: CameraPose) -> tuple[np.ndarray, np.ndarray] | None:
         """Where a perceived item is (world points): where it was seen (its points' median) and its middle (where a
