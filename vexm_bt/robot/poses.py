@@ -18,6 +18,7 @@ from vexm_bt.robot.truth import TruthFeed
 
 LOCALIZE_RANGE = 3.0  # m: the person detector's range
 HAND_REACH = 0.8  # m from where a person stands that their hand can be
+BODY_PLACE = 0.05  # m: a hand's pose this near the person's is their body's place (a perception without the hand)
 HAND_AHEAD = 0.35  # m before a person's body that a hand held out to take something is (the lab's person: 0.33)
 HAND_ASIDE = 0.24  # m to their right, likewise (the lab's person: their shoulder's 0.24)
 HAND_HEIGHT = 1.1  # m up, likewise (the lab's person: 1.12)
@@ -127,11 +128,11 @@ class Poses:
         nothing of this one). Seen from behind, the hand held out is hidden by their body and the hanging one is
         all there is: facing it, the robot went round to their side and raised its arm to it (bring 9822, 9828)."""
         for name in ("hand", "hand beyond"):
-            hand = self.perception.pose(name)
-            if hand is not None and 0.05 < math.dist(hand[:2], p[:2]) <= HAND_REACH:
+            hand = self._hand_by(name, p)
+            if hand is not None:
                 return math.atan2(hand[1] - p[1], hand[0] - p[0]), True
-        hanging = self.perception.pose("hanging hand")
-        if hanging is not None and 0.05 < math.dist(hanging[:2], p[:2]) <= HAND_REACH:
+        hanging = self._hand_by("hanging hand", p)
+        if hanging is not None:
             return wrap(math.atan2(hanging[1] - p[1], hanging[0] - p[0]) - math.pi / 2), True
         last = self.person_seen
         if last is not None and (robot_xy is None or math.dist(last[:2], p[:2]) <= SAME_PLACE):
@@ -139,6 +140,19 @@ class Poses:
         if robot_xy is not None:
             return math.atan2(robot_xy[1] - p[1], robot_xy[0] - p[0]), False
         return 0.0, False
+
+    def _hand_by(self, name: str, p: np.ndarray) -> np.ndarray | None:
+        """Perception's pose of the person's hand ``name`` where it is a hand of the person at ``p``: apart from their
+        body's place (BODY_PLACE) and within HAND_REACH of it; else None."""
+        hand = self.perception.pose(name)
+        return hand if hand is not None and BODY_PLACE < math.dist(hand[:2], p[:2]) <= HAND_REACH else None
+
+    def face_away_from(self, robot_xy: tuple[float, float]) -> None:
+        """Where no hand of theirs said the way the person faces: take it that they face away from the robot at
+        ``robot_xy`` (seen close with none of their hands in view, it faces their back)."""
+        if self.person_seen is not None and not self.facing_seen:
+            px, py, _ = self.person_seen
+            self.person_seen = (px, py, math.atan2(py - robot_xy[1], px - robot_xy[0]))
 
     def person_approach(self) -> tuple[float, float, float] | None:
         place = self.person()
@@ -164,7 +178,7 @@ class Poses:
     def person_hand_seen(self) -> bool:
         """Whether perception has the person's hand held out apart from the person themselves."""
         hand, person = self.perception.pose("hand"), self.perception.pose("person")
-        return hand is not None and (person is None or math.dist(hand[:2], person[:2]) > 0.05)
+        return hand is not None and (person is None or math.dist(hand[:2], person[:2]) > BODY_PLACE)
 
     # ------------------------------------------------------------ items
     def item(self, name: str, on: str | None = None) -> np.ndarray | None:

@@ -393,10 +393,8 @@ def _raise_arm(r: Robot, a: dict) -> list[Phase]:
         place = poses.person()
         if place is None or poses.person_hand_seen():
             return None
-        px, py, facing = place.pose
-        if not poses.facing_seen:
-            facing = math.atan2(py - y, px - x)
-            poses.person_seen = (px, py, facing)
+        poses.face_away_from((x, y))
+        px, py, facing = poses.person().pose
         if math.cos(math.atan2(y - py, x - px) - facing) >= IN_FRONT_COS:
             return None
         pose = poses.person_approach()

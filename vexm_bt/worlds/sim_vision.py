@@ -781,10 +781,10 @@ class VisionChecks:
         prob, body, feet = self._person_readings(perception)
         if prob == 0.0:
             return perception
-        unread = body is None and perception.objects["person"].centre_depth[1] >= NO_DEPTH
         if body is not None:
             misplaced = self._no_one_stands(self.rig.to_world(body))
         elif feet is not None:
+            unread = perception.objects["person"].centre_depth[1] >= NO_DEPTH
             near = float(np.hypot(*(feet - perception.pose.eye)[:2])) <= DEPTH_RANGE[1] - UNREAD_SLACK
             misplaced = (unread and near) or self._no_one_stands(self.rig.to_world(feet))
         else:
