@@ -44,8 +44,7 @@ SUMMARY = {"success": "bool", "wall_s": "number", "ticks": "number", "actions_ex
 # what the replay and the report use of each event kind
 EVENT = {"t": "number", "event": "str"}
 FIELDS = {
-    "check": {"plan": "int", "step": "str", "phase": "str", "atoms": "object", "holds": "bool", "loss": "number",
-              "faults": "list"},
+    "check": {"plan": "int", "step": "str", "phase": "str", "atoms": "object", "holds": "bool", "loss": "number"},
     "action_start": {"plan": "int", "step": "str"},
     "action_end": {"plan": "int", "step": "str", "status": "str"},
     "plan": {"plan": "int", "goal": "strs", "steps": "strs", "primals": "list"},

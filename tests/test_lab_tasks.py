@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from vexm_bt import cli, trees
+from vexm_bt.fault_tally import score_faults
 from vexm_bt.planning.session import PlanningSession
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,15 +45,16 @@ def _check_log(folder: Path) -> dict:
     assert events[-1]["status"] == "success"
     faults = [e["id"] for e in events if e["event"] == "fault"]
     assert len(faults) == len(set(faults)), f"fault ids logged twice: {faults}"
-    effective = [(i, e) for i, e in enumerate(events) if e["event"] == "fault" and e["effective"]]
-    for i, fault in effective:
-        later = [e for e in events[i + 1 :] if e["event"] == "check" and not e["holds"] and fault["id"] in e.get("faults", [])]
-        assert later, f"fault {fault['id']} ({fault['kind']} at {fault['step']}) is never detected by a check"
-        assert later[0]["plan"] == fault["plan"]
-    recovered = {e["fault"] for e in events if e["event"] == "recovered"}
-    assert recovered == {e["id"] for _, e in effective}
+    effective = [e for e in events if e["event"] == "fault" and e["effective"]]
+    score = score_faults(events)
+    for fault in effective:
+        by = [c for c, ids in score.detections if fault["id"] in ids]
+        assert by, f"fault {fault['id']} ({fault['kind']} at {fault['step']}) is never detected by a check"
+        assert by[0]["plan"] == fault["plan"]
+    assert {f["id"] for f in score.faults if f["recovered"]} == {e["id"] for e in effective}
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["faults_injected"] == len(effective)
+    assert summary["faults"] == score.faults
     return summary
 
 

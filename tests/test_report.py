@@ -17,6 +17,7 @@ import pytest
 from vexm_bt.cli import EXIT_BAD_INPUT, EXIT_OK, main
 from vexm_bt.experiment import ExperimentConfig, run_experiment
 from vexm_bt.experiment.faults import parse_shares
+from vexm_bt.fault_tally import score_faults
 from vexm_bt.report.figures import FIGURES
 from vexm_bt.report.stats import attempts
 
@@ -190,11 +191,11 @@ def test_monitor_quality_block_agrees_with_the_logs_and_the_runtime(reported):
     assert mq["accuracy"] == pytest.approx((c["tp"] + c["tn"]) / mq["post_checks"], abs=1e-4)
     # oracle checks read the truth a fault changed: every true positive fails on one of its atoms
     assert mq["localisation"]["localised"] == c["tp"] == mq["localisation"]["true_positives"]
-    # the latency in seconds, from the runtime's own record of which check caught which fault
+    # the latency in seconds, from the summary's record of which check caught which fault
     delays = []
     for evs in logs.values():
         at = {e["id"]: e["t"] for e in evs if e["event"] == "fault"}
-        delays += [e["t"] - at[i] for e in evs if e["event"] == "check" and not e["holds"] for i in e.get("faults", [])]
+        delays += [c["t"] - at[i] for c, ids in score_faults(evs).detections for i in ids]
     assert mq["latency"]["detected"] == len(delays)
     assert mq["latency"]["seconds"]["max"] == pytest.approx(max(delays), abs=1e-3)
     assert {k: v["effective"] for k, v in mq["per_kind"].items()} == dict(Counter(f["kind"] for r in records for f in r["summary"]["faults"]))
@@ -242,8 +243,7 @@ def ev(kind, **fields):
 
 
 def check(step, phase, holds, plan=0):
-    return ev("check", plan=plan, step=step, phase=phase, atoms={}, loss=0.0 if holds else 1.0, holds=holds,
-              **({} if holds else {"faults": []}))
+    return ev("check", plan=plan, step=step, phase=phase, atoms={}, loss=0.0 if holds else 1.0, holds=holds)
 
 
 def test_executions_pre_failure_search_recheck_and_recovery():

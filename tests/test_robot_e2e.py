@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from vexm_bt.fault_tally import score_faults
+
 ROOT = Path(__file__).parents[1]
 FAULTS = "grasp_slip:0.5,base_turned:0.5"  # the faults
 
@@ -70,8 +72,9 @@ def test_faults_on_the_served_robot_are_detected_and_recovered(tmp_path, tree, o
         logged = [e for e in events if e["event"] == "fault" and e["effective"]]
         assert summary["faults_injected"] == len(logged) == len(summary["faults"])
         assert {e["kind"] for e in logged} <= {"grasp_slip", "base_turned"}
-        detected_by = {i for e in events if e["event"] == "check" and not e["holds"] for i in e.get("faults", [])}
-        recovered = {e["fault"] for e in events if e["event"] == "recovered"}
+        score = score_faults(events)
+        detected_by = {i for _, ids in score.detections for i in ids}
+        recovered = {f["id"] for f in score.faults if f["recovered"]}
         for fault in summary["faults"]:
             assert fault["id"] in detected_by and fault["detected"], (seed, fault)  # a failing check detected it
             assert fault["id"] in recovered and fault["recovered"], (seed, fault)

@@ -18,6 +18,7 @@ import pytest
 from tests.emulators.fake_robot import FakeArm, FakeBase, FakePanTilt
 from vexm_bt.atoms import Atom
 from vexm_bt.drivers.goals import GoalHandle, GoalStatus
+from vexm_bt.fault_tally import score_faults
 from vexm_bt.planning.steps import ActionKind, Step
 from vexm_bt.records import FaultRecord
 from vexm_bt.robot.faults import FaultFeed, Settled, parse_fault
@@ -183,15 +184,17 @@ def test_served_faults_are_logged_and_scored_as_the_sim_worlds(tmp_path):
     feed_sent: list[bool] = []
     assert poll_until_done(handle, between=backend_publishes) is GoalStatus.SUCCEEDED
     rt.collect_faults(plan_id=7)
-    assert rt.tally.note_detection() == [0]  # the post-check that fails next detects it
-    rt.tally.note_plan_success(7)
+    # the post-check that fails next detects it; the plan's goal check that holds then recovers it
+    log.event("check", plan=7, step=turn.name, phase="post", atoms={}, loss=1.0, holds=False)
+    log.event("check", plan=7, step="goal", phase="goal", atoms={}, loss=0.0, holds=True)
     log.close()
     events = [json.loads(line) for line in (tmp_path / "run" / "events.jsonl").read_text().splitlines()]
     fault = next(e for e in events if e["event"] == "fault")
     assert {k: fault[k] for k in ("kind", "step", "changed", "effective", "plan")} == {
         "kind": "base_turned", "step": turn.name, "changed": ["-(infront robot table)"], "effective": True, "plan": 7}
-    assert any(e["event"] == "recovered" and e["fault"] == 0 for e in events)
-    assert rt.tally.faults[0]["detected"] and rt.tally.faults[0]["recovered"]
+    score = score_faults(events)
+    assert [ids for _, ids in score.detections] == [[0]]
+    assert score.faults[0]["id"] == 0 and score.faults[0]["detected"] and score.faults[0]["recovered"]
 
 
 def test_a_repair_takes_the_bases_pose_from_the_truth():

@@ -14,6 +14,7 @@ import pytest
 from tests.test_lab_tasks import _check_log, _shared_session
 from tests.test_sim_tasks import _run
 from vexm_bt import trees
+from vexm_bt.fault_tally import score_faults
 
 SEEDS = 4
 OBJECTS = {"bring_object": ("spraybottle", "screwdriver", "hammer", "cup"), "put_away": ("screwdriver", "hammer", "spanner")}
@@ -50,10 +51,11 @@ def _objects(atom_text: str) -> set[str]:
 def _detected_from_its_atoms(folder: Path) -> None:
     """The check that detected each fault failed on an atom about what the fault changed."""
     events = _events(folder)
-    for i, fault in enumerate(events):
+    detections = score_faults(events).detections
+    for fault in events:
         if fault["event"] != "fault" or not fault["effective"]:
             continue
-        check = next(e for e in events[i + 1:] if e["event"] == "check" and fault["id"] in e.get("faults", []))
+        check = next(c for c, ids in detections if fault["id"] in ids)
         changed = set().union(*(_objects(c) for c in fault["changed"]))
         failing = [a for a, p in check["atoms"].items() if (p < 0.5) != a.startswith("(not ")]
         assert any(_objects(a) & changed for a in failing), (fault, check["atoms"])

@@ -14,7 +14,7 @@ from typing import Any
 
 from vexm_bt import jsonshape
 from vexm_bt.errors import VexmError
-from vexm_bt.jsonshape import BOOL, COUNT, INT, LIST, NUMBER, STR, STRS
+from vexm_bt.jsonshape import BOOL, COUNT, INT, NUMBER, STR, STRS
 
 _PRIMALS = jsonshape.list_of(jsonshape.optional(STR), "a list of strings or nulls")
 _PLAN = {"plan": INT, "goal": STRS, "steps": STRS}
@@ -28,7 +28,7 @@ REQUIRED: dict[str, dict[str, jsonshape.Kind]] = {
     "replan": _PLAN,
 }
 OPTIONAL: dict[str, dict[str, jsonshape.Kind]] = {
-    "check": {"faults": LIST, "sense_s": NUMBER},
+    "check": {"sense_s": NUMBER},  # an older log's "faults" (the ids a check detected) is not read: fault_tally scores them
     "plan": {"kinds": STRS, "primals": _PRIMALS},
     "replan": {"primals": _PRIMALS},
     "search_start": {"target": STR, "budget": INT, "policy": STR},

@@ -20,6 +20,7 @@ class RunLog:
         self.folder = Path(folder) if folder else None
         self.started = time.time()
         self.recent: deque[dict[str, Any]] = deque(maxlen=recent)
+        self.written: list[dict[str, Any]] = []  # this run's events, for its summary (a reused folder's file holds others too)
         self.counts: dict[str, int] = {}
         self.listeners: list = []  # callables given each event as it is written (the plain view)
         self.tally: Counter[str] = Counter()  # the live view's footer, counted as the replay counts
@@ -39,6 +40,7 @@ class RunLog:
         if self.tick is not None:
             record["tick"] = self.tick
         self.recent.append(record)
+        self.written.append(record)
         counts = self.counts
         counts[name] = counts.get(name, 0) + 1
         count_event(self.tally, record)

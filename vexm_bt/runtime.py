@@ -1,5 +1,6 @@
-"""What the tree's behaviours share at run time: world, belief, planner, log, budgets, counters, the fault tally
-(:mod:`vexm_bt.fault_tally`) and what the terminal view shows."""
+"""What the tree's behaviours share at run time: world, belief, planner, log, budgets, counters and what the
+terminal view shows. The run's faults are only logged here; their fate is read from the log
+(:func:`vexm_bt.fault_tally.score_faults`)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from vexm_bt.atoms import Atom, Literal
-from vexm_bt.fault_tally import FaultTally
+from vexm_bt.fault_tally import log_faults
 from vexm_bt.planning.session import PlanningSession
 from vexm_bt.runlog import RunLog
 from vexm_bt.worlds.base import World
@@ -42,7 +43,6 @@ class Runtime:
         self.budgets = budgets or Budgets()
         self.belief: set[Atom] = set(session.initial_state)
         self.stats: Counter[str] = Counter()  # what the run did: checks, actions, searches, replans
-        self.tally = FaultTally(log)
         self.perceived: dict[str, dict[Atom, float]] = {}  # last search result per target
         self.view = ViewState()
 
@@ -59,4 +59,4 @@ class Runtime:
 
     def collect_faults(self, plan_id: int) -> None:
         """Log what the world injected during the last action."""
-        self.tally.collect(self.world.drain_faults(), plan_id)
+        log_faults(self.log, self.world.drain_faults(), plan_id)

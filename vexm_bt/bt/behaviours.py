@@ -115,8 +115,7 @@ class Check(RuntimeBehaviour):
             self.feedback_message = f"{len(self.literals)} hold, loss {loss:.2f}"
             rt.log.event("check", **event)
             return Status.SUCCESS
-        rt.stats["failures_detected"] += 1
-        event["faults"] = rt.tally.note_detection()
+        rt.stats["failures_detected"] += 1  # which faults it detected is read from the log (fault_tally.score_faults)
         rt.log.event("check", **event)
         if failing:
             lit, p = failing[0]

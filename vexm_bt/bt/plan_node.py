@@ -57,6 +57,7 @@ class PlanNode(py_trees.composites.Sequence):
         self.plan = plan
         self.monitor = Monitor(len(plan.steps))
         children = [idioms.monitored_action(self, t, step) for t, step in enumerate(plan.steps)]
+        # last, and only its check can succeed: a goal check that holds is the log's mark of this plan's success
         children.append(idioms.goal_check(self, len(plan.steps)))
         return children
 
@@ -140,8 +141,6 @@ class PlanNode(py_trees.composites.Sequence):
             self.feedback_message = f"retry: spliced {len(self.plan.steps)} steps"
             return
         super().stop(new_status)
-        if new_status is Status.SUCCESS and self.runtime is not None:
-            self.runtime.tally.note_plan_success(self.plan_id)
 
 
 def _setup_tree(root: py_trees.behaviour.Behaviour, runtime) -> None:

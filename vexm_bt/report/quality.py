@@ -13,8 +13,9 @@ a check: the run only logs what happened, the scoring is the report's.
 - *Localised*: a TP whose failing literals (holding with a probability under 0.5) name an atom
   one of its faults changed.
 - A fault is *detected* by the first failing check of any phase (pre, post, goal) logged after it,
-  the runtime's own rule; its latency is the checks that held in between (0: caught by the very
-  next check) and the seconds from the fault event's ``t`` to that check's.
+  the summary's rule (:func:`vexm_bt.fault_tally.score_faults`); its latency is the checks that held
+  in between (0: caught by the very next check) and the seconds from the fault event's ``t`` to
+  that check's.
 """
 
 from __future__ import annotations

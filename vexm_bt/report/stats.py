@@ -5,7 +5,8 @@ pre-check (a re-check after a search belongs to the same attempt) and closes wit
 or a re-plan. It *failed* when its pre-check, the action itself or its post-check failed; the
 failure histogram is, per (action type, primal object), failed executions / executions. A failed
 execution is *recovered* when its plan's goal check later holds: the recovery histogram is, per
-action type, recovered / failed. A false alarm is a failed check that no injected fault explains.
+action type, recovered / failed. A false alarm is a failed check that no injected fault explains
+(:func:`vexm_bt.fault_tally.score_faults`, as the run's summary counts them).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any
 from vexm_bt.errors import VexmError
 from vexm_bt.eventlog import load_numbered
 from vexm_bt.experiment.results import RESULTS, aggregate, read_results
+from vexm_bt.fault_tally import score_faults
 from vexm_bt.report.quality import score_run, summarise
 
 RELATIONS = "relations.json"
@@ -126,7 +128,8 @@ def compute(folder: Path) -> tuple[dict[str, Any], list[Table], dict[str, Any]]:
     checks = [e for evs in events.values() for e in evs if e["event"] == "check"]
     tables.append(_check_time(checks))
     executions = [a for r in records for a in attempts(events[r["episode"]])]
-    tables += [_failures(executions), _recovery(executions), _faults(records), _false_alarms(checks)]
+    detections = [d for r in records for d in score_faults(events[r["episode"]]).detections]
+    tables += [_failures(executions), _recovery(executions), _faults(records), _false_alarms(detections)]
     relations = _relations(folder)
     if relations is not None:
         tables.append(relations)
@@ -221,13 +224,12 @@ def _faults(records) -> Table:
                  ["kind", "armed", "injected", "detected", "recovered"], rows)
 
 
-def _false_alarms(checks) -> Table:
+def _false_alarms(detections) -> Table:
     by: dict[str, list[int]] = defaultdict(lambda: [0, 0])
-    for c in checks:
-        if not c.get("holds"):
-            row = by[action_type(c.get("step", "?"))]
-            row[0] += 1
-            row[1] += not c.get("faults")
+    for c, detected in detections:
+        row = by[action_type(c.get("step", "?"))]
+        row[0] += 1
+        row[1] += not detected
     rows = [{"action": k, "failed_checks": v[0], "false_alarms": v[1]} for k, v in sorted(by.items())]
     rows.append({"action": "all", "failed_checks": sum(v[0] for v in by.values()), "false_alarms": sum(v[1] for v in by.values())})
     return Table("false_alarms", "Failed checks and false alarms (a failed check no injected fault explains)",

@@ -176,7 +176,9 @@ def true_success(success: bool, folder) -> bool | None:
 
 
 def summarise(result, runtime, loaded, config, folder) -> dict:
-    stats, faults = runtime.stats, runtime.tally.faults
+    from vexm_bt.fault_tally import score_faults
+
+    stats, faults = runtime.stats, score_faults(runtime.log.written).summary()
     return {
         "success": result.success,
         "true_success": true_success(result.success, folder) if getattr(runtime.world, "ground_truth", None) else None,
@@ -188,12 +190,7 @@ def summarise(result, runtime, loaded, config, folder) -> dict:
         "replans": stats["replans"],
         "ticks": result.ticks,
         "wall_s": round(result.wall_s, 3),
-        "faults_injected": len(faults),
-        "faults_detected": sum(f["detected"] for f in faults),
-        "faults_recovered": sum(f["recovered"] for f in faults),
-        "faults_without_effect": runtime.tally.without_effect,
-        "false_alarms": runtime.tally.false_alarms,
-        "faults": faults,
+        **faults,  # faults_injected, _detected, _recovered, _without_effect, false_alarms, faults: scored from the log
         "tree": str(loaded.source),
         "params": loaded.params,
         "world": runtime.world.name,
