@@ -198,3 +198,38 @@ def test_an_item_between_fingers_the_arm_says_hold_nothing_is_in_the_persons_han
     assert relations.given_at_gripper(p) == pytest.approx(0.6 * 0.98)
     p.objects["robothand"].grasp = crop | {"empty": 0.97, "screwdriver": 0.03}  # nothing between the fingers: it fell
     assert relations.given_at_gripper(p) == pytest.approx(0.6 * 0.03)
+
+
+def test_the_item_at_a_gripper_whose_fingers_stopped_on_something_is_the_robots_not_the_persons():
+    """The crop read the robot's hand empty at a screwdriver held out to the person and the hands detector their
+    hand holding it: with the arm saying its fingers stopped on something, no hand-over began, and their hand is
+    free (bring 9813 in the robot world)."""
+    crop = {c: 0.0 for c in grasp.CLASSES} | {"empty": 0.9, grasp.CLOSE: 0.9, grasp.HOLDS: 0.8}
+    p, cup = _cup_with_robot_hand(crop, holding=0.1)
+    model = relation_model(0.8)
+    free = Atom("free", ("person", "hand"))
+    assert relations.given_at_gripper(p) == pytest.approx(0.9 * 0.8 * 0.9)  # the arm not asked: given, from the crop
+    p.own_hand_holds = True
+    assert relations.given_at_gripper(p) == 0.0
+    assert model.probabilities([free], p)[free] == pytest.approx(0.9)  # p(robothand) P(close): at the gripper, free
+
+
+def test_the_persons_hand_seen_holding_at_a_gripper_that_holds_is_free():
+    """The person's hand seen holding beside a cup the robot holds out, the crop not showing their hand at the
+    gripper, the robot's own hand hidden: where the kinematics puts it, at their hand, its fingers stopped on the cup."""
+    p = cup_on_table_perception()
+    cup = p.objects["cup"]
+    box = (140.0, 90.0, 180.0, 140.0)
+    p.objects["hand"] = PerceivedObject("hand", 0.95, box, cup.segment, cup.geometry, holding=0.71)
+    free = Atom("free", ("person", "hand"))
+    model = relation_model(0.8)
+    assert model.probabilities([free], p)[free] == pytest.approx(0.95 * 0.29)
+    p.own_hand_holds = True
+    assert model.probabilities([free], p)[free] == pytest.approx(0.95 * 0.29)  # the robot's hand not placed: no word
+    ray = p.pose.back_project(np.array([160.0]), np.array([115.0]), np.array([1.0]))[0]
+    p.own_hand = ray  # the grasp point 1 m out along the ray through the hand's box
+    assert model.probabilities([free], p)[free] == pytest.approx(0.95)
+    p.own_hand = p.pose.back_project(np.array([20.0]), np.array([20.0]), np.array([1.0]))[0]  # elsewhere in view
+    assert model.probabilities([free], p)[free] == pytest.approx(0.95 * 0.29)
+    p.own_hand, p.own_hand_holds = ray, False  # the fingers stopped on nothing: what the hand holds is theirs
+    assert model.probabilities([free], p)[free] == pytest.approx(0.95 * 0.29)

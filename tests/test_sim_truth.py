@@ -109,3 +109,29 @@ def test_hands_close_when_the_arm_reaches_the_person():
         assert truth.holds(Atom("closeto", ("robothand", "hand")))
     finally:
         scene.close()
+
+
+def test_an_item_lying_tilted_in_the_toolbox_is_inside_though_its_box_dips_below_the_insides_floor(scene, monkeypatch):
+    """A hammer let fall into the toolbox rested tilted against its front wall, its bounding box from 1-2 cm below the
+    inside's floor to 13 cm up, plainly inside in the camera's view (put-away 9843 in the robot world)."""
+    from vexm_bt.sim.truth import REST_GAP
+
+    box = scene.layout.props["toolbox"]
+    scene.set_opening("toolbox", 1.0)
+    rect, z0, z1 = box.inner()
+    scene.put("hammer", rect.cx, rect.cy, z0, rect.yaw)
+    scene.settle(2400)
+    aabb = scene.aabb
+
+    def tilted(lo_z: float, hi_z: float):
+        def fake(name):
+            if name != "hammer":
+                return aabb(name)
+            return np.array([rect.cx - 0.17, rect.cy - 0.08, lo_z]), np.array([rect.cx + 0.17, rect.cy + 0.08, hi_z])
+        return fake
+
+    monkeypatch.setattr(scene, "aabb", tilted(z0 - REST_GAP - 0.02, 0.134))
+    truth = Truth(scene)
+    assert truth.holds(Atom("inside", ("hammer", "toolbox"))) and not truth.holds(Atom("on", ("hammer", "floor")))
+    monkeypatch.setattr(scene, "aabb", tilted(z1 + 0.05, z1 + 0.15))  # above the box (as if carried over it)
+    assert not Truth(scene).holds(Atom("inside", ("hammer", "toolbox")))

@@ -148,6 +148,12 @@ class ArmState:
         at its width; an item that slips out leaves them closing on nothing)."""
         return not self.hand_closed or (self.closure is not None and self.closure >= FINGERS_ON_NOTHING)
 
+    @property
+    def holds_something(self) -> bool:
+        """What the arm itself says of its hand: closed, the fingers stopped short of all the way (on an item's
+        width). False where the arm reports no closure: it cannot tell."""
+        return self.hand_closed and self.closure is not None and self.closure < FINGERS_ON_NOTHING
+
 
 class Arm(Device):
     """A manipulator with a hand."""

@@ -23,7 +23,9 @@ HAND_AHEAD = 0.35  # m before a person's body that a hand held out to take somet
 HAND_ASIDE = 0.24  # m to their right, likewise (the lab's person: their shoulder's 0.24)
 HAND_HEIGHT = 1.1  # m up, likewise (the lab's person: 1.12)
 SAME_PLACE = 0.5  # m: a person seen this near where they were last seen still stands there
-NOT_ITEMS = ("person", "hand", "person_hand", "robothand", "robot")  # poses a truth topic gives that are not items
+# poses a truth topic or the vision checks give that are not items (the checks' hands at the person's side and beyond
+# them were taken for items on the floor, and an approach to the floor went to the hand: bring 9820)
+NOT_ITEMS = ("person", "hand", "person_hand", "robothand", "robot", "hanging hand", "hand beyond")
 
 
 class Perception:
@@ -47,6 +49,10 @@ class Perception:
     def names(self) -> list[str]:
         """The things this perception has a pose for."""
         return []
+
+    def felt_empty(self, name: str, point: np.ndarray) -> None:
+        """The hand closed on nothing, every way it was tried, where ``name`` was read at ``point`` (world): a
+        perception that can stops seeing it there. (Ground truth cannot be wrong: nothing to do.)"""
 
 
 class TruthPerception(Perception):
@@ -203,10 +209,12 @@ class Poses:
 
     def items_on(self, surface: str) -> list[str]:
         atoms = self.perception.atoms()
-        if atoms is None:  # a perception of poses only (the vision checks'): what lies over the surface in the map
+        if atoms is None:  # a perception of poses only (the vision checks'): what was last seen over the surface in the map
             out = []
             for n in self.perception.names():
-                p = self.item(n) if n not in NOT_ITEMS else None
+                # as a grasp from there aims (:meth:`item`): a spray bottle seen dropped by the shelf, then read in a
+                # glimpse at the person's side, was on the floor to the grasp and nowhere to the approach (bring 9820)
+                p = self.item(n, surface) if n not in NOT_ITEMS else None
                 under = self.map.support_under(float(p[0]), float(p[1]), float(p[2])) if p is not None else None
                 if under is not None and under[0] == surface:
                     out.append(n)

@@ -37,6 +37,9 @@ TURN_TILT = _D(-25)
 
 
 VISITED_NEAR = 0.6  # m: a landmark whose stance the base is this near has been swept already
+AROUND_STANDOFF = 0.9  # m from where an item was let go that the stances looking round it stand
+AROUND_HEADINGS = 8  # stances tried round it
+AROUND_APART = math.radians(100)  # the least bearing from the base's own, seen from the point, of a stance round it
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,6 +67,23 @@ def places_to_visit(lab_map, at: Sequence[float], can_stand: Callable[[float, fl
         if points and math.dist(mark.approach[:2], at[:2]) > VISITED_NEAR:
             out.append(Visit(name, tuple(mark.approach), tuple(points)))
     return sorted(out, key=lambda v: math.dist(v.stance[:2], at[:2]))
+
+
+def around(point: Sequence[float], at: Sequence[float], can_stand: Callable[[float, float, float], bool] = lambda x, y, yaw: True
+           ) -> list[Visit]:
+    """Stances AROUND_STANDOFF round a point on the floor (where an item was let go), facing it, from the far side
+    first (at least AROUND_APART round from the base's own bearing), that ``can_stand`` allows: up to two. A spanner
+    let go over the toolbox's wall fell behind its open lid, hidden from where the robot stood, and 30 steps of
+    sweeps there and tours of the table and the shelf never saw it (put-away 9841 in the robot world)."""
+    px, py = float(point[0]), float(point[1])
+    own = math.atan2(at[1] - py, at[0] - px)
+    out = []
+    for k in range(AROUND_HEADINGS):
+        a = own + 2 * math.pi * k / AROUND_HEADINGS
+        x, y, yaw = px + AROUND_STANDOFF * math.cos(a), py + AROUND_STANDOFF * math.sin(a), wrap(a + math.pi)
+        if abs(wrap(a - own)) >= AROUND_APART and can_stand(x, y, yaw):
+            out.append((-abs(wrap(a - own)), Visit("round where it fell", (x, y, yaw), ((px, py, 0.0),))))
+    return [v for _, v in sorted(out, key=lambda kv: kv[0])][:2]
 
 
 def scan_script():

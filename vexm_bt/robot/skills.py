@@ -76,6 +76,7 @@ class Memory:
     grip_yaw: float | None = None  # joint 1's angle (base frame) when the hand closed on what it holds
     grip_front: bool = False  # taken from the front (a hand pointing down later may tilt it)
     missed: dict[str, list[np.ndarray]] = dataclasses.field(default_factory=dict)  # top grasps that closed on nothing
+    sought: str | None = None  # the item a search last looked for: where it lies on the floor, an approach there goes
 
 
 class Robot:
@@ -317,7 +318,10 @@ def _approach(r: Robot, a: dict) -> list[Phase]:
             on_floor = [(n, p) for n, p in on_floor if p is not None]
             if not on_floor:
                 return None  # nothing on the floor: nowhere to go
-            near = state["item"] = min(on_floor, key=lambda np_: math.dist(np_[1][:2], (x, y)))[0]
+            # the item the search found, else the nearest: a hammer read on the floor by the table, 0.8 m off, drew
+            # the approach there while the spray bottle the search had found lay 3 m away (bring 9820)
+            sought = [(n, p) for n, p in on_floor if n == r.memory.sought]
+            near = state["item"] = min(sought or on_floor, key=lambda np_: math.dist(np_[1][:2], (x, y)))[0]
             point = r.grasp_point(near, front=False)
             if isinstance(point, str):
                 return point
@@ -441,6 +445,7 @@ def _pick(r: Robot, item: str, where: str) -> list[Phase]:
         grip = r.grasp_point(item, front, on=where)
         if isinstance(grip, str):
             return grip
+        state["read"] = grip
         if not front:
             grip = _below_misses(r, item, grip, where)
         state["grip"] = grip
@@ -452,15 +457,21 @@ def _pick(r: Robot, item: str, where: str) -> list[Phase]:
         state["stance"] = r.pose()
         if r.reachable(state["grip"], pitches):
             return square() if front else None
-        pose = r.pose_to_reach(state["grip"], pitches)
+        # off the floor it goes to the item however far, as the approach to the floor does: the floor is close
+        # where the robot stands in the open, not only where the item lies within a step (a spray bottle dropped by
+        # the shelf, 3 m off, was read beside the person, out of view: ten grasps failed out of reach, bring 9820)
+        pose = r.pose_to_reach(state["grip"], pitches, max_move=math.inf if where == "floor" else STEP_CLOSER)
         if pose is None:
             return f"{item} is out of the arm's reach"
+        state["far"] = math.dist(pose[:2], state["stance"][:2]) > STEP_CLOSER
         return r.go_to(pose, "step closer")
 
     def step_back():
         # the domain's grasp moves no base: the plan's next step starts where this one did (a grasp off the floor
         # that stepped closer left the robot no longer by the person, or no longer facing the toolbox)
         x, y, yaw = state["stance"]
+        if state.get("far"):
+            return None  # the next step from the floor starts where the item was
         now = r.pose()
         if math.hypot(now[0] - x, now[1] - y) < 0.02 and abs(math.atan2(math.sin(now[2] - yaw), math.cos(now[2] - yaw))) < 0.02:
             return None
@@ -486,6 +497,8 @@ def _pick(r: Robot, item: str, where: str) -> list[Phase]:
     def took():
         if not front and r.dev.arm.state().holds_nothing:  # the fingers met nothing where the item was read
             r.memory.missed.setdefault(item, []).append(np.array(state["grip"], dtype=float))
+            if _probes_spent(r, item, state["read"], where):
+                r.poses.perception.felt_empty(item, state["read"])
         else:
             r.memory.missed.pop(item, None)
         r.memory.held, r.memory.hold_height = item, state["hold"]
@@ -508,12 +521,9 @@ def _below_misses(r: Robot, item: str, grip: np.ndarray, where: str | None = Non
     Once at that lowest, the miss was across, and each grasp after aims MISS_PROBE off the reading, nearer the robot
     first (MISS_PROBES): an item cut off by the picture's bottom edge shows only its far part, and a screwdriver on
     the floor read 5.5 cm beyond its middle had ten grasps close on air at the same lowest aim (put-away 9810)."""
-    misses = [m for m in r.memory.missed.get(item, ()) if math.hypot(*(m[:2] - grip[:2])) <= MISS_SAME]
+    misses, lowest = _misses_at(r, item, grip, where)
     if not misses:
         return grip
-    ext = r.item_extent(item, where)
-    bottom = ext[1] if not isinstance(ext, str) else 0.0
-    lowest = max(r.lowest_grip(), bottom + MISS_ABOVE_BOTTOM)
     z = min(float(grip[2]), min(float(m[2]) for m in misses) - MISS_LOWER)
     if z > lowest:
         return np.array([grip[0], grip[1], z])
@@ -525,6 +535,24 @@ def _below_misses(r: Robot, item: str, grip: np.ndarray, where: str | None = Non
     side = np.array([-ahead[1], ahead[0], 0.0])
     shift = MISS_PROBE * (along * ahead + across * side)
     return np.array([grip[0] + shift[0], grip[1] + shift[1], lowest])
+
+
+def _misses_at(r: Robot, item: str, read: np.ndarray, where: str | None) -> tuple[list[np.ndarray], float]:
+    """The top grasps at ``item`` that closed on nothing within MISS_SAME of the reading ``read``, and the lowest aim
+    there (the arm's lowest grip, or MISS_ABOVE_BOTTOM above the item's bottom)."""
+    misses = [m for m in r.memory.missed.get(item, ()) if math.hypot(*(m[:2] - read[:2])) <= MISS_SAME]
+    ext = r.item_extent(item, where)
+    bottom = ext[1] if not isinstance(ext, str) else 0.0
+    return misses, max(r.lowest_grip(), bottom + MISS_ABOVE_BOTTOM)
+
+
+def _probes_spent(r: Robot, item: str, read: np.ndarray, where: str | None) -> bool:
+    """Whether every grasp :func:`_below_misses` has for the reading ``read`` closed on nothing (at the lowest aim, and
+    each of MISS_PROBES round it): the hand says the item is not there. A search that took something by the shelf
+    for the screwdriver dropped by the toolbox had ten grasps close on air there, the false reading seen anew at
+    every check (put-away 9839); told, the visual stream stops seeing the item there, and the search goes on."""
+    misses, lowest = _misses_at(r, item, read, where)
+    return sum(float(m[2]) <= lowest + 1e-3 for m in misses) > len(MISS_PROBES)
 
 
 def _retract(r: Robot) -> Phase:

@@ -187,7 +187,11 @@ class Truth:
         rect, z0, z1 = prop.inner()
         lo, hi = s.aabb(item)
         cx, cy, cz = (lo + hi) / 2
-        return rect.contains(cx, cy, 0.01) and lo[2] >= z0 - REST_GAP and cz <= z1 + 0.02
+        # the middle of its box down in the inside, not its bottom: a hammer let fall into the toolbox came to rest
+        # tilted against the front wall, its box reaching 1-2 cm below the inside's floor (and through the wall), and
+        # the bottom's bound counted it out, plainly inside in the camera's view (put-away 9801, 9843 and 9849 in the
+        # robot world, 2026-12-24)
+        return rect.contains(cx, cy, 0.01) and z0 - REST_GAP <= cz <= z1 + 0.02
 
     def _on(self, item: str, surface: str) -> bool:
         s = self.scene

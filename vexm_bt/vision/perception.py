@@ -51,6 +51,7 @@ class Perception:
     pose: CameraPose
     image_size: tuple[int, int]
     own_hand: np.ndarray | None = None  # where the arm's kinematics puts the robot's grasp point (base frame), if told
+    own_hand_holds: bool = False  # the arm says its fingers stopped on something (ArmState.holds_something)
     pair_cache: dict = dataclasses.field(default_factory=dict)  # (a, b) -> pair features: four relations read each pair
 
     def prob(self, name: str) -> float:
@@ -121,7 +122,8 @@ def _near_gripper(box: Sequence[float], pixel: tuple[float, float, float], pose:
 
 
 def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], depths: Sequence[np.ndarray], pose: CameraPose,
-             segmenter: Segmenter, grasp=None, own_hand: np.ndarray | None = None, own_hand_empty: bool = False) -> Perception:
+             segmenter: Segmenter, grasp=None, own_hand: np.ndarray | None = None, own_hand_empty: bool = False,
+             own_hand_holds: bool = False) -> Perception:
     """Stable boxes over the buffer, each segmented (eq. 2) in the frame it came from and back-projected. With a
     grasp classifier (vexm_bt/vision/grasp.py) the robot's hand's crop says what it holds, and its holding
     probability is 1 - P(empty). ``own_hand``: where the arm's forward kinematics puts the robot's grasp point
@@ -131,7 +133,8 @@ def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], dept
     box elsewhere is dropped (the hand out of view or hidden is not in the picture). ``own_hand_empty``: the
     arm says its hand holds nothing (fingers open, or closed all the way on nothing), whatever its crop shows
     (after a hand-over the crop sees the item in the person's hand beside the gripper and cannot tell whose hand
-    it is in; after a slip it read the empty fingers as holding a spanner)."""
+    it is in; after a slip it read the empty fingers as holding a spanner). ``own_hand_holds``: the arm says its
+    fingers stopped on something (:func:`vexm_bt.vision.relations.given_at_gripper` reads it)."""
     stable = stable_boxes(frames, every_track=HANDS["hand"])
     h, w = depths[0].shape
     saliencies: dict[int, np.ndarray] = {}
@@ -161,7 +164,8 @@ def perceive(frames: Sequence[FrameDetections], rgbs: Sequence[np.ndarray], dept
         prob = 1.0 if own else sb.prob
         objects[name] = PerceivedObject(name, prob, sb.box, seg, geom, holding, contents, own and own_hand_empty,
                                         centre_depth(sb.box, depths[f]))
-    return Perception(objects, pose, (w, h), None if own_hand is None else np.asarray(own_hand, dtype=float))
+    return Perception(objects, pose, (w, h), None if own_hand is None else np.asarray(own_hand, dtype=float),
+                      own_hand_holds=own_hand_holds)
 
 
 def centre_depth(box: Sequence[float], depth: np.ndarray) -> tuple[float, float]:

@@ -35,7 +35,7 @@ from vexm_bt.planning.vocabulary import lab
 from vexm_bt.vision.geometry import pair_features, unary_features
 from vexm_bt.vision.grasp import CLOSE, HOLDS, at_hand, holding_probability
 from vexm_bt.vision.mental_map import CLASSES
-from vexm_bt.vision.perception import Perception
+from vexm_bt.vision.perception import HAND_SIZE, Perception
 
 RELATIONS = ("closeto", "found", "free", "holding", "inside", "on", "infront", "left", "right", "under", "behind", "clear", "empty")
 TABLE_NAMES = {"closeto": "CloseTo", "found": "Found", "free": "Free", "holding": "Holding", "inside": "Inside", "on": "On",
@@ -203,8 +203,12 @@ class RelationModel:
                     continue
             if pred == "free":
                 hand = p.objects.get(atom.args[1])
-                out[atom] = 0.0 if hand is None or hand.holding is None or AGENT_HAND.get(atom.args[0]) != atom.args[1] \
-                    else hand.prob * (1 - hand.holding)
+                if hand is None or hand.holding is None or AGENT_HAND.get(atom.args[0]) != atom.args[1]:
+                    out[atom] = 0.0
+                elif atom.args[1] == "hand" and _at_a_holding_gripper(hand, p):
+                    out[atom] = hand.prob  # what it is seen holding is the item the robot's fingers stopped on
+                else:
+                    out[atom] = hand.prob * (1 - hand.holding)
                 continue
             inside_of = None
             if pred == "empty":
@@ -250,6 +254,26 @@ def _person_hand_at_gripper(atom: Atom, p) -> float | None:
     return given * item.prob if item is not None and any(at_hand(item.box, box) for box in hands) else 0.0
 
 
+def _at_a_holding_gripper(person_hand, p) -> bool:
+    """Whether the person's hand is seen at the robot's (its box in the robot hand's crop region; that hand out of the
+    picture or hidden, at the square of HAND_SIZE round where its kinematics puts it), whose arm says its fingers
+    stopped on something: what the hands detector sees that hand hold there is the robot's item. The reading of
+    :func:`given_at_gripper` where the crop does not show their hand at the gripper (P(close) < 0.5)."""
+    if not p.own_hand_holds:
+        return False
+    own = p.objects.get("robothand")
+    if own is not None:
+        return at_hand(person_hand.box, own.box)
+    if p.own_hand is None:
+        return False
+    # the robot's hand out of the picture or hidden (behind the person's): where its kinematics puts it
+    u, v, d = p.pose.project(p.own_hand)
+    if d <= 0:
+        return False
+    half = 0.5 * HAND_SIZE * p.pose.fx / d
+    return at_hand(person_hand.box, (u - half, v - half, u + half, v + half))
+
+
 def given_at_gripper(p) -> float | None:
     """P(the person's hand at the robot's gripper holds the item there), or None where the robot hand's crop
     does not show the person's hand at the gripper (P(close) < 0.5). One item is at the gripper and it is in one
@@ -262,6 +286,11 @@ def given_at_gripper(p) -> float | None:
     crop = own.grasp if own is not None else None
     if crop is None or HOLDS not in crop or crop[CLOSE] < 0.5:
         return None
+    if p.own_hand_holds:
+        # the arm's fingers stopped on the item at the gripper: it is in the robot's hand, and the person's hand
+        # there, seen holding it (the crop read the robot's hand empty at a screwdriver held out to them, and the
+        # hands detector their hand holding), holds nothing yet (bring 9813 in the robot world: no hand-over began)
+        return 0.0
     holds = crop[HOLDS]
     if own.arm_empty:
         # the arm's hand holds nothing: an item the crop sees between the fingers is in the other hand there (the

@@ -66,6 +66,8 @@ class VisualStream:
         # whether the arm says its hand holds nothing now (fingers open, or closed all the way), or None: set by a
         # world whose robot reads its fingers
         self.own_hand_empty: Callable[[], bool] | None = None
+        # whether the arm says its fingers stopped on something now, or None: set likewise
+        self.own_hand_holds: Callable[[], bool] | None = None
         # what a world with a map of the lab takes out of a perception (what is seen where the map says it cannot be),
         # or None: set by such a world
         self.vet: Callable[[Perception], Perception] | None = None
@@ -95,7 +97,8 @@ class VisualStream:
         dets, rgbs, depths = zip(*self.frames)
         hand = self.own_hand() if self.own_hand is not None else None
         hand_empty = self.own_hand_empty() if self.own_hand_empty is not None else False
-        perception = perceive(dets, rgbs, depths, self.pose, self.segmenter, self.grasp, hand, hand_empty)
+        hand_holds = self.own_hand_holds() if self.own_hand_holds is not None else False
+        perception = perceive(dets, rgbs, depths, self.pose, self.segmenter, self.grasp, hand, hand_empty, hand_holds)
         return self.vet(perception) if self.vet is not None else perception
 
     def open_channel(self, u: Iterable[Atom]) -> Channel:

@@ -23,8 +23,11 @@ so a repair also repairs the pose a slip of the wheels left wrong in the odometr
 from __future__ import annotations
 
 import dataclasses
+import math
 import threading
 from collections.abc import Sequence
+
+import numpy as np
 
 from vexm_bt.atoms import Atom
 from vexm_bt.drivers.goals import GoalHandle, WorkerGoal, look_outcome
@@ -34,7 +37,7 @@ from vexm_bt.records import FaultRecord, SearchHandle
 from vexm_bt.robot.faults import FaultFeed, Settled
 from vexm_bt.robot.poses import Perception, Poses, TruthPerception
 from vexm_bt.robot.rig import RobotRig
-from vexm_bt.robot.search import FreshView, RobotScan, places_to_visit
+from vexm_bt.robot.search import VISITED_NEAR, FreshView, RobotScan, Visit, around, places_to_visit
 from vexm_bt.robot.skills import Robot, start_skill
 from vexm_bt.worlds.base import World
 
@@ -68,6 +71,9 @@ class SeenPerception(Perception):
     def names(self) -> list[str]:
         return sorted({*self.checks.seen, *self.checks.located})
 
+    def felt_empty(self, name: str, point) -> None:
+        self.checks.felt_empty(name, point)
+
 
 class RobotWorld(World):
     """A lab task on the robot ``rig`` describes (connected by the caller)."""
@@ -85,6 +91,8 @@ class RobotWorld(World):
         self.checks = checks
         self.fault_feed = fault_feed
         self._step = ""  # the step acting now: the faults drained at its end are its
+        self._lost_at: dict[str, np.ndarray] = {}  # item -> where the hand last lost it (a search looks round there first)
+        self._carrying: tuple[tuple[float, float, float], str] | None = None  # where the last step began, the item held then
         self.vision = None
         self._busy = threading.Lock()  # one use of the vision checks at a time (a look's thread, or a call here)
         self._looked: tuple | None = None  # ((atoms, expected), goal) of the look whose answer check() takes
@@ -128,11 +136,27 @@ class RobotWorld(World):
     def start(self, step: Step) -> GoalHandle:
         if self.vision is not None:
             self.vision.new_state(step.args)
+        self._note_slip()
+        held = self.robot.memory.held
+        self._carrying = (self.robot.pose(), held) if held and self.robot.dev.arm.state().holds_something else None
         self._step = step.name
         handle = start_skill(self.robot, step.name, step.action, step.args)
         if self.fault_feed is None:
             return handle
         return Settled(handle, self.fault_feed, self.rig.truth)
+
+    def _note_slip(self) -> None:
+        """Where the item the fingers were stopped on as the last step began went, where they now close on nothing
+        without having opened: it slipped out in that step, and fell beside where the robot then stood (as the arm
+        lifted it or the base set off). A cup that slipped by the shelf was searched for at the person, 3 m off,
+        the tour looking at the shelf's boards and not at the floor before it (bring 9811 in the robot world)."""
+        if self._carrying is None:
+            return
+        arm = self.robot.dev.arm.state()
+        if arm.hand_closed and arm.holds_nothing:
+            (x, y, _), item = self._carrying
+            self._lost_at[item] = np.array([x, y, 0.0])
+            self._carrying = None
 
     def drain_faults(self) -> list[FaultRecord]:
         if self.fault_feed is not None:
@@ -143,8 +167,35 @@ class RobotWorld(World):
     def search(self, target: str, budget: int) -> SearchHandle:
         # an item may lie anywhere: the scan tours the map's surfaces; the person and the landmarks it only turns for
         item = target not in self.rig.map.landmarks and target not in ("person", "hand")
-        visits = places_to_visit(self.rig.map, self.robot.pose(), self.robot.free_pose) if item else ()
+        if item:
+            self.robot.memory.sought = target
+        visits = places_to_visit(self.rig.map, self.robot.pose(), self.robot.free_pose) if item else []
+        self._note_slip()
+        if item and self.vision is not None and self.vision.let_go == target and self.vision.rig.opened_at is not None:
+            self._lost_at[target] = np.array(self.vision.rig.opened_at, dtype=float)
+        if item and self.vision is not None and self.vision.felt.get(target):
+            # where the hand found it not to be: seen from the far side, an item read 8 cm beyond its middle from here
+            # (its far part) is read on the near side of it, outside what the hand ruled out (bring 9846)
+            self._lost_at[target] = self.vision.felt[target][-1]
+        if item and target in self._lost_at:
+            # let go of, or slipped, and not where it should be: it fell near there, maybe behind what it was let go
+            # over (kept past a grasp on a false reading of it elsewhere, which opened and closed the fingers: 9825)
+            visits = around(self._lost_at[target], self.robot.pose(), self.robot.free_pose) + visits
+        if target == "hand":
+            visits = self._to_the_persons_front()
         return RobotScan(self.robot, target, budget, self._sight, visits)
+
+    def _to_the_persons_front(self) -> list[Visit]:
+        """For a search for the person's hand: where the approach to the person stands (their front, by the way they
+        face), looking where their hand would be held out, unless the base stands there already. Beside or behind a
+        person their hand is hidden by their body: 30 steps of sweeps where the robot stood never saw it (bring 9844
+        in the robot world, after the person walked off and was found again)."""
+        pose, place = self.poses.person_approach(), self.poses.person()
+        if pose is None or place is None or math.dist(pose[:2], self.robot.pose()[:2]) <= VISITED_NEAR:
+            return []
+        hand = self.poses.person_hand()
+        look = place.look if hand is None else hand  # their hand not placed: at them
+        return [Visit("the person's front", tuple(pose), (tuple(float(c) for c in look[:3]),))]
 
     def _sight(self, target: str) -> GoalHandle:
         """One look of the search: a goal whose ``result`` is (p(target in view), what is perceived about it where

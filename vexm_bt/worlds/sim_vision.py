@@ -98,6 +98,8 @@ LET_GO_AT_HAND = 0.5  # m: fingers that opened this near where the person's hand
 LYING_P = 0.8  # what that depth says of the item let go lying there: something does, whatever the detector missed
 SIGHTINGS = 6  # an item's places kept, newest first: a false detection elsewhere does not erase where it really was
 SAME_SIGHTING = 0.1  # m between two middles read of the same place
+UNSURE_FULL = 0.2  # Free(person, hand) read from here to 0.5 says too little to believe their hand full (VisionChecks._unsure_full)
+FELT_NEAR = 0.06  # m: an item read this near where the hand found nothing (VisionChecks.felt_empty) is not seen there
 VIEW_RELATIONS = ("left", "right", "behind")  # read from where things lie as the camera sees them (_footprint_values)
 VIEW_SURE = 0.3  # p of a detection from which where it lies tells those
 FOOTPRINT_HALF = (0.02, 0.3)  # m: the least and most half width of a floor rectangle read from points
@@ -124,6 +126,7 @@ class VisionChecks:
         self.centres: dict[str, np.ndarray] = {}  # item -> where its middle is, behind the surface seen (_centre_behind)
         self.sightings: dict[str, list[np.ndarray]] = {}  # item -> its middles where last seen, newest first (SIGHTINGS kept)
         self.located_at: float | None = None  # when anything was last seen (time.monotonic())
+        self.felt: dict[str, list[np.ndarray]] = {}  # item -> world points where the hand found it not there
         # the robot's map of the lab: the fixed landmarks' footprints (the person moves: pixels find them), the
         # container insides (world boxes), the lids' and doors' panels closed and open (world points, half thickness)
         self.map = rig.map
@@ -136,6 +139,7 @@ class VisionChecks:
         if stream is not None and hasattr(rig, "own_hand"):  # the arm's joints say where the robot's own hand is (its kinematics)
             stream.own_hand = rig.own_hand
             stream.own_hand_empty = lambda: rig.arm_state().holds_nothing  # and its fingers whether it holds nothing
+            stream.own_hand_holds = lambda: rig.arm_state().holds_something  # or stopped on something
         if stream is not None and vet_stream:  # what the stream perceives goes through the map (:meth:`vet`)
             stream.vet = self.vet
 
@@ -506,7 +510,16 @@ class VisionChecks:
         factor), which says nothing of whether that hand holds anything: a repair that wrote it (the person's hand
         too small to be seen from where the robot stood after picking a dropped hammer off the floor) believed the
         person's hand full, and no hand-over could be planned again. The robot's own hand is its arm's word."""
-        return {a for a in atoms if a.predicate == "free" and a.args[0] != "robot" and a not in self.told}
+        untold = {a for a in atoms if a.predicate == "free" and a.args[0] != "robot" and a not in self.told}
+        read = self.last.V if self.last is not None else {}
+        return untold | {a for a in atoms if a in read and self._unsure_full(a, read[a])}
+
+    def _unsure_full(self, atom: Atom, p: float) -> bool:
+        """Whether ``p``, read for Free(person, hand), says too little to believe their hand full: from UNSURE_FULL
+        to 0.5, with nothing let go of at their hand since (what fills it is what the robot gives). The hands
+        detector read the empty hand of a person waiting for a cup holding at 0.71; the repair believed the hand
+        full, and no hand-over could be planned (bring 9843 in the robot world, faults off)."""
+        return atom == Atom("free", ("person", "hand")) and UNSURE_FULL <= p < 0.5 and not self._opened_at_hand()
 
     def _look_below_the_hand_over(self, atoms: Sequence[Atom], expected: Sequence[bool] | None,
                                   values: dict[Atom, float]) -> None:
@@ -778,6 +791,7 @@ class VisionChecks:
         0.4 m before it: where the feet would be says less than the depth the body is read at. Nor is it a person
         where the depth reads nothing at their box's centre (not one that fills the image's height) and the feet
         stand well within the sensor's range (a box over a far wall, its feet 2.75 m off: seed 3002)."""
+        perception = self._without_felt_empty(perception)
         prob, body, feet = self._person_readings(perception)
         if prob == 0.0:
             return perception
@@ -792,6 +806,32 @@ class VisionChecks:
         if not misplaced:
             return perception
         objects = {name: obj for name, obj in perception.objects.items() if name != "person"}
+        return dataclasses.replace(perception, objects=objects, pair_cache={})
+
+    def felt_empty(self, name: str, point) -> None:
+        """The robot's hand closed on nothing at ``point`` (world) every way it tried there, where ``name`` was read:
+        from now on ``name`` read within FELT_NEAR of it is not seen (:meth:`vet`), and where it was seen there is
+        forgotten. The hand's word beats the pixels': a false screwdriver by the shelf was seen anew at every check,
+        and ten grasps closed on air there (put-away 9839 in the robot world)."""
+        point = np.asarray(point, dtype=float)
+        self.felt.setdefault(name, []).append(point)
+        near = lambda c: float(np.hypot(*(c - point)[:2])) <= FELT_NEAR  # noqa: E731
+        self.sightings[name] = [c for c in self.sightings.get(name, ()) if not near(c)]
+        if name in self.centres and near(self.centres[name]):
+            for table in (self.seen, self.centres, self.seen_p):
+                table.pop(name, None)
+
+    def _without_felt_empty(self, perception):
+        """``perception`` without the items read where :meth:`felt_empty` says the hand found them not to be."""
+        drop = set()
+        for name, points in self.felt.items():
+            obj = perception.objects.get(name)
+            placed = None if obj is None else self._place_of(obj, perception.pose)
+            if placed is not None and any(float(np.hypot(*(placed[1] - p)[:2])) <= FELT_NEAR for p in points):
+                drop.add(name)
+        if not drop:
+            return perception
+        objects = {name: obj for name, obj in perception.objects.items() if name not in drop}
         return dataclasses.replace(perception, objects=objects, pair_cache={})
 
     def _no_one_stands(self, point) -> bool:
@@ -1066,6 +1106,7 @@ class VisionChecks:
         self._map_values(on_floor, perception, read)
         out.update(read)
         out = what_a_repair_may_believe(out, perception.prob, mapped=read)
+        out = {a: p for a, p in out.items() if not self._unsure_full(a, p)}
         free = Atom("free", ("robot", "robothand"))
         if (free in out or "robot" in names) and self.rig.arm_state().holds_nothing:
             # the arm's word on its own hand, as in a check, in view or not (a served search's repair read it 0.4; an
