@@ -156,3 +156,24 @@ def test_the_tables_show_the_block():
     rows = {r["measure"]: r for r in detection.rows}
     assert rows["accuracy"]["value"] == 1.0 and rows["localised"]["value"] == "1/1" and rows["latency_checks"]["max"] == 0
     assert [r["kind"] for r in kinds.rows] == ["grasp_slip"]
+
+
+def test_post_checks_are_also_scored_against_the_truth_where_they_tell_it():
+    """A grasp that closed on nothing with no fault injected is a false positive against the faults and a true one
+    against the truth; a check that missed a fault's effect the truth has is a false negative in both."""
+    told = lambda step, atoms, holds, truth, t: {**check(step, "post", atoms, holds, t=t), "truth": truth}  # noqa: E731
+    events = [
+        *act(APPROACH), told(APPROACH, {"(closeto robot table)": 1.0}, True, True, 0.5),  # TN, TN
+        *act(GRASP, t=1.0), told(GRASP, DROPPED, False, False, 1.5),  # FP against faults, TP against the truth
+        *act(GRASP, SLIP, t=2.0), told(GRASP, HOLDING, True, False, 2.5),  # FN, FN
+        *act(OPEN, t=3.0), told(OPEN, {"(clear toolbox)": 0.0}, False, True, 3.5),  # FP, FP: it really opened
+        *act(GRASP, t=4.0), check(GRASP, "post", HOLDING, True, t=4.5),  # no truth told: left out of that count
+    ]
+    score = score_run(events)
+    assert (score.tp, score.fp, score.fn, score.tn) == (0, 2, 1, 2)
+    assert score.against_truth == {"tp": 1, "fp": 1, "fn": 1, "tn": 1}
+    block = summarise({"r": score})["against_truth"]
+    assert block["post_checks"] == 4 and block["accuracy"] == 0.5 and block["precision"] == 0.5 and block["recall"] == 0.5
+    assert [t.key for t in monitor_tables(summarise({"r": score}))][-1] == "monitor_truth"
+    assert summarise({"r": score_run(events[-3:])})["against_truth"] is None  # nothing told: no block, no table
+    assert [t.key for t in monitor_tables(summarise({"r": score_run(events[-3:])}))][-1] != "monitor_truth"

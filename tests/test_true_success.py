@@ -48,6 +48,11 @@ def test_a_sim_run_tells_its_true_success(tmp_path):
     summary = run_task(RunConfig(tree=str(Path(__file__).parents[1] / "trees" / "bring_object.yaml"), param=("object=cup", "source=table"), world="sim", seed=0,
                                  rate=0.0, log=str(tmp_path / "run"), checks="oracle"))
     assert summary["success"] is True and summary["true_success"] is True
+    events = [json.loads(line) for line in (tmp_path / "run" / "events.jsonl").read_text().splitlines()]
+    posts = [e for e in events if e["event"] == "check" and e["phase"] == "post"]
+    # each post-check tells whether the action's effects really held (oracle checks read the truth: all agree)
+    assert posts and all(e["truth"] is e["holds"] for e in posts)
+    assert all("truth" not in e for e in events if e["event"] == "check" and e["phase"] == "pre")
     goal_checks = [json.loads(line) for line in (tmp_path / "run" / "events.jsonl").read_text().splitlines()
                    if '"phase": "goal"' in line]
     assert goal_checks and all(isinstance(e["truth"], bool) for e in goal_checks)

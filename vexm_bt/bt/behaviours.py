@@ -102,10 +102,11 @@ class Check(RuntimeBehaviour):
             **rt.world.check_notes(),
         }
         truth = getattr(rt.world, "ground_truth", None)
-        if self.phase == "goal" and truth is not None:
-            # where the world knows the truth (the simulator), whether the goal really holds: a goal read as
-            # holding from pixels may not (the report's true success; nothing here acts on it)
-            state = truth()
+        if self.phase in ("goal", "post") and truth is not None:
+            # where the world knows the truth (the simulator), whether the goal or the action's effects really hold:
+            # a goal read as holding from pixels may not, an action may fail with no fault injected (the report's
+            # true success and its monitor quality against the truth; nothing here acts on it)
+            state = truth([lit.atom for lit in self.literals])
             event["truth"] = all((lit.atom in state) == lit.positive for lit in self.literals)
         rt.view.check, rt.view.T_row = event, row
         if ok:

@@ -36,4 +36,15 @@ def monitor_tables(block: dict[str, Any]) -> list[Table]:
     kinds = Table("monitor_faults", "Effective faults per kind: caught at their own post-check, localised, detected, latency",
                   ["kind", "effective", "post_checked", "caught_at_post", "localised", "detected", "median_checks", "max_checks",
                    "median_s", "max_s"], per_kind)
-    return [confusion, detection, kinds]
+    tables = [confusion, detection, kinds]
+    truth = block.get("against_truth")
+    if truth is not None:  # the world knew the truth: the same verdicts against whether the effects really held
+        t = truth["confusion"]
+        tables.append(Table(
+            "monitor_truth", "Post-checks against the simulator's truth (failed: the action's effects do not all hold)",
+            ["post_check", "action_failed", "action_ok", "accuracy", "precision", "recall"],
+            [{"post_check": "fails", "action_failed": t["tp"], "action_ok": t["fp"]},
+             {"post_check": "holds", "action_failed": t["fn"], "action_ok": t["tn"]},
+             {"post_check": "all", "action_failed": t["tp"] + t["fn"], "action_ok": t["fp"] + t["tn"],
+              "accuracy": truth["accuracy"], "precision": truth["precision"], "recall": truth["recall"]}]))
+    return tables

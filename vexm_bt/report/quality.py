@@ -12,6 +12,10 @@ a check: the run only logs what happened, the scoring is the report's.
   fault still undetected: wrong about their own step, right that something had gone wrong.
 - *Localised*: a TP whose failing literals (holding with a probability under 0.5) name an atom
   one of its faults changed.
+- *Against the truth* (where the world knows it, the simulator's: a post-check event carries ``truth``,
+  whether its literals really held): the same verdicts scored against whether the action's effects
+  really hold, so that an action that failed on its own (a grasp that closed on nothing, no fault
+  injected) counts as failed, and a fault whose effect the next check could not see yet does not.
 - A fault is *detected* by the first failing check of any phase (pre, post, goal) logged after it,
   the summary's rule (:func:`vexm_bt.fault_tally.score_faults`); its latency is the checks that held
   in between (0: caught by the very next check) and the seconds from the fault event's ``t`` to
@@ -58,6 +62,7 @@ class RunScore:
     localised: int = 0  # TP checks
     without_effect: int = 0  # fault events with effective: false
     faults: list[Fault] = dataclasses.field(default_factory=list)  # the effective ones, in log order
+    against_truth: dict[str, int] = dataclasses.field(default_factory=lambda: dict.fromkeys(COUNTS, 0))  # post-checks that carry truth
 
 
 def atom_text(text: str) -> str | None:
@@ -109,6 +114,9 @@ def score_run(events: list[dict[str, Any]], source: str | None = None, lines: li
             failed = not e["holds"]
             if e["phase"] == "post":
                 _verdict(score, hits.pop((e["plan"], e["step"]), []), failed, e["atoms"], bool(pending))
+                if isinstance(e.get("truth"), bool):
+                    really_failed = not e["truth"]
+                    score.against_truth[("t" if failed == really_failed else "f") + ("p" if failed else "n")] += 1
             for fault in pending:
                 if failed:
                     fault.detected_by, fault.latency_s = e["phase"], round(float(e["t"]) - fault.t, 4)
@@ -171,6 +179,16 @@ def _fault_counts(faults: list[Fault]) -> dict[str, int]:
             "detected": sum(f.detected_by is not None for f in faults)}
 
 
+def _against_truth(runs: dict[str, RunScore]) -> dict[str, Any] | None:
+    """The post-checks' confusion against whether the action's effects really held (None: no check told the truth)."""
+    c = {k: sum(r.against_truth[k] for r in runs.values()) for k in COUNTS}
+    n = sum(c.values())
+    if not n:
+        return None
+    return {"post_checks": n, "confusion": c, "accuracy": _ratio(c["tp"] + c["tn"], n),
+            "precision": _ratio(c["tp"], c["tp"] + c["fp"]), "recall": _ratio(c["tp"], c["tp"] + c["fn"])}
+
+
 def summarise(runs: dict[str, RunScore]) -> dict[str, Any]:
     """The report's block over every run (by run id): confusion matrix, rates, localisation, latency."""
     c = {k: sum(getattr(r, k) for r in runs.values()) for k in COUNTS}
@@ -195,5 +213,6 @@ def summarise(runs: dict[str, RunScore]) -> dict[str, Any]:
         "faults": {**_fault_counts(faults), "without_effect": sum(r.without_effect for r in runs.values())},
         "latency": _latency(faults),
         "per_kind": {k: {**_fault_counts(v), "latency": _latency(v)} for k, v in sorted(by_kind.items())},
+        "against_truth": _against_truth(runs),
         "per_run": {name: {k: getattr(r, k) for k in COUNTS} for name, r in runs.items()},
     }

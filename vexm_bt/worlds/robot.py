@@ -296,8 +296,8 @@ class RobotWorld(World):
         out |= set(self.perception.atoms() or ())
         return {a for a in out if known is None or known(a)}
 
-    def _truth_atoms(self) -> set[Atom]:
-        snap = self.rig.truth.latest()
+    def _truth_atoms(self, atoms=None) -> set[Atom]:
+        snap = self.rig.truth.latest()  # the whole state either way: a message holds it
         return set(snap.atoms) if snap is not None else set()
 
     def health(self) -> str | None:

@@ -173,9 +173,9 @@ class SimWorld(World):
         """The atoms (sensed and bookkeeping) that held when the scene was built."""
         return set(self._initial)
 
-    def ground_truth(self) -> set[Atom]:
-        """The atoms that hold now."""
-        return self.truth.state()
+    def ground_truth(self, atoms: Iterable[Atom] | None = None) -> set[Atom]:
+        """The atoms that hold now; of ``atoms`` only, where given (a check's: the whole state renders the room)."""
+        return self.truth.state() if atoms is None else {a for a in atoms if self.truth.holds(a)}
 
     def frame(self) -> Frame:
         """What the camera sees now: RGB, noisy depth, intrinsics."""
