@@ -521,13 +521,12 @@ def _below_misses(r: Robot, item: str, grip: np.ndarray, where: str | None = Non
     Once at that lowest, the miss was across, and each grasp after aims MISS_PROBE off the reading, nearer the robot
     first (MISS_PROBES): an item cut off by the picture's bottom edge shows only its far part, and a screwdriver on
     the floor read 5.5 cm beyond its middle had ten grasps close on air at the same lowest aim (put-away 9810)."""
-    misses, lowest = _misses_at(r, item, grip, where)
+    misses, lowest, at_lowest = _misses_at(r, item, grip, where)
     if not misses:
         return grip
     z = min(float(grip[2]), min(float(m[2]) for m in misses) - MISS_LOWER)
     if z > lowest:
         return np.array([grip[0], grip[1], z])
-    at_lowest = sum(float(m[2]) <= lowest + 1e-3 for m in misses)
     if at_lowest == 0:
         return np.array([grip[0], grip[1], lowest])
     along, across = MISS_PROBES[(at_lowest - 1) % len(MISS_PROBES)]
@@ -537,13 +536,14 @@ def _below_misses(r: Robot, item: str, grip: np.ndarray, where: str | None = Non
     return np.array([grip[0] + shift[0], grip[1] + shift[1], lowest])
 
 
-def _misses_at(r: Robot, item: str, read: np.ndarray, where: str | None) -> tuple[list[np.ndarray], float]:
-    """The top grasps at ``item`` that closed on nothing within MISS_SAME of the reading ``read``, and the lowest aim
-    there (the arm's lowest grip, or MISS_ABOVE_BOTTOM above the item's bottom)."""
+def _misses_at(r: Robot, item: str, read: np.ndarray, where: str | None) -> tuple[list[np.ndarray], float, int]:
+    """The top grasps at ``item`` that closed on nothing within MISS_SAME of the reading ``read``, the lowest aim
+    there (the arm's lowest grip, or MISS_ABOVE_BOTTOM above the item's bottom), and how many of them aimed that low."""
     misses = [m for m in r.memory.missed.get(item, ()) if math.hypot(*(m[:2] - read[:2])) <= MISS_SAME]
     ext = r.item_extent(item, where)
     bottom = ext[1] if not isinstance(ext, str) else 0.0
-    return misses, max(r.lowest_grip(), bottom + MISS_ABOVE_BOTTOM)
+    lowest = max(r.lowest_grip(), bottom + MISS_ABOVE_BOTTOM)
+    return misses, lowest, sum(float(m[2]) <= lowest + 1e-3 for m in misses)
 
 
 def _probes_spent(r: Robot, item: str, read: np.ndarray, where: str | None) -> bool:
@@ -551,8 +551,7 @@ def _probes_spent(r: Robot, item: str, read: np.ndarray, where: str | None) -> b
     each of MISS_PROBES round it): the hand says the item is not there. A search that took something by the shelf
     for the screwdriver dropped by the toolbox had ten grasps close on air there, the false reading seen anew at
     every check (put-away 9839); told, the visual stream stops seeing the item there, and the search goes on."""
-    misses, lowest = _misses_at(r, item, read, where)
-    return sum(float(m[2]) <= lowest + 1e-3 for m in misses) > len(MISS_PROBES)
+    return _misses_at(r, item, read, where)[2] > len(MISS_PROBES)
 
 
 def _retract(r: Robot) -> Phase:

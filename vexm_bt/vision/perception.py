@@ -95,7 +95,7 @@ def the_taking_hand(stable: Sequence[StableBox], pixel: tuple[float, float, floa
     if not person:
         return rest
     sure = [s for s in person if s.prob >= 0.5] or [max(person, key=lambda s: s.prob)]
-    at_gripper = [s for s in sure if pixel is not None and _near_gripper(s.box, pixel, pose)]
+    at_gripper = [s for s in sure if pixel is not None and near_gripper(s.box, pixel, pose)]
     if at_gripper:
         chosen = min(at_gripper, key=lambda s: math.dist(_centre(s.box), pixel[:2]))
     else:
@@ -111,7 +111,7 @@ def _centre(box: Sequence[float]) -> tuple[float, float]:
     return 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
 
 
-def _near_gripper(box: Sequence[float], pixel: tuple[float, float, float], pose: CameraPose) -> bool:
+def near_gripper(box: Sequence[float], pixel: tuple[float, float, float], pose: CameraPose) -> bool:
     """Whether a quarter of ``box`` lies in the crop region of the robot's hand at ``pixel`` (a HAND_SIZE square at
     its depth, as the grasp classifier crops it)."""
     u, v, d = pixel

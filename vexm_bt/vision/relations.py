@@ -35,7 +35,7 @@ from vexm_bt.planning.vocabulary import lab
 from vexm_bt.vision.geometry import pair_features, unary_features
 from vexm_bt.vision.grasp import CLOSE, HOLDS, at_hand, holding_probability
 from vexm_bt.vision.mental_map import CLASSES
-from vexm_bt.vision.perception import HAND_SIZE, Perception
+from vexm_bt.vision.perception import Perception, near_gripper
 
 RELATIONS = ("closeto", "found", "free", "holding", "inside", "on", "infront", "left", "right", "under", "behind", "clear", "empty")
 TABLE_NAMES = {"closeto": "CloseTo", "found": "Found", "free": "Free", "holding": "Holding", "inside": "Inside", "on": "On",
@@ -267,11 +267,7 @@ def _at_a_holding_gripper(person_hand, p) -> bool:
     if p.own_hand is None:
         return False
     # the robot's hand out of the picture or hidden (behind the person's): where its kinematics puts it
-    u, v, d = p.pose.project(p.own_hand)
-    if d <= 0:
-        return False
-    half = 0.5 * HAND_SIZE * p.pose.fx / d
-    return at_hand(person_hand.box, (u - half, v - half, u + half, v + half))
+    return near_gripper(person_hand.box, p.pose.project(p.own_hand), p.pose)
 
 
 def given_at_gripper(p) -> float | None:

@@ -166,24 +166,30 @@ class RobotWorld(World):
 
     def search(self, target: str, budget: int) -> SearchHandle:
         # an item may lie anywhere: the scan tours the map's surfaces; the person and the landmarks it only turns for
-        item = target not in self.rig.map.landmarks and target not in ("person", "hand")
-        if item:
-            self.robot.memory.sought = target
-        visits = places_to_visit(self.rig.map, self.robot.pose(), self.robot.free_pose) if item else []
         self._note_slip()
-        if item and self.vision is not None and self.vision.let_go == target and self.vision.rig.opened_at is not None:
-            self._lost_at[target] = np.array(self.vision.rig.opened_at, dtype=float)
-        if item and self.vision is not None and self.vision.felt.get(target):
-            # where the hand found it not to be: seen from the far side, an item read 8 cm beyond its middle from here
-            # (its far part) is read on the near side of it, outside what the hand ruled out (bring 9846)
-            self._lost_at[target] = self.vision.felt[target][-1]
-        if item and target in self._lost_at:
-            # let go of, or slipped, and not where it should be: it fell near there, maybe behind what it was let go
-            # over (kept past a grasp on a false reading of it elsewhere, which opened and closed the fingers: 9825)
-            visits = around(self._lost_at[target], self.robot.pose(), self.robot.free_pose) + visits
         if target == "hand":
             visits = self._to_the_persons_front()
+        elif target in self.rig.map.landmarks or target == "person":
+            visits = []
+        else:
+            visits = self._round_where_lost(target) + places_to_visit(self.rig.map, self.robot.pose(), self.robot.free_pose)
         return RobotScan(self.robot, target, budget, self._sight, visits)
+
+    def _round_where_lost(self, item: str) -> list[Visit]:
+        """For a search for an item: the stances round where the hand last lost it, if it did (:func:`around`)."""
+        self.robot.memory.sought = item
+        vision = self.vision
+        if vision is not None and vision.let_go == item and vision.rig.opened_at is not None:
+            self._lost_at[item] = np.array(vision.rig.opened_at, dtype=float)
+        if vision is not None and vision.felt.get(item):
+            # where the hand found it not to be: seen from the far side, an item read 8 cm beyond its middle from here
+            # (its far part) is read on the near side of it, outside what the hand ruled out (bring 9846)
+            self._lost_at[item] = vision.felt[item][-1]
+        if item not in self._lost_at:
+            return []
+        # let go of, or slipped, and not where it should be: it fell near there, maybe behind what it was let go
+        # over (kept past a grasp on a false reading of it elsewhere, which opened and closed the fingers: 9825)
+        return around(self._lost_at[item], self.robot.pose(), self.robot.free_pose)
 
     def _to_the_persons_front(self) -> list[Visit]:
         """For a search for the person's hand: where the approach to the person stands (their front, by the way they

@@ -803,10 +803,7 @@ class VisionChecks:
             misplaced = (unread and near) or self._no_one_stands(self.rig.to_world(feet))
         else:
             misplaced = False
-        if not misplaced:
-            return perception
-        objects = {name: obj for name, obj in perception.objects.items() if name != "person"}
-        return dataclasses.replace(perception, objects=objects, pair_cache={})
+        return _without(perception, {"person"}) if misplaced else perception
 
     def felt_empty(self, name: str, point) -> None:
         """The robot's hand closed on nothing at ``point`` (world) every way it tried there, where ``name`` was read:
@@ -829,10 +826,7 @@ class VisionChecks:
             placed = None if obj is None else self._place_of(obj, perception.pose)
             if placed is not None and any(float(np.hypot(*(placed[1] - p)[:2])) <= FELT_NEAR for p in points):
                 drop.add(name)
-        if not drop:
-            return perception
-        objects = {name: obj for name, obj in perception.objects.items() if name not in drop}
-        return dataclasses.replace(perception, objects=objects, pair_cache={})
+        return _without(perception, drop) if drop else perception
 
     def _no_one_stands(self, point) -> bool:
         """Whether a world point is one no person's front can be at: within PERSON_CLEAR of the room's walls or
@@ -1120,6 +1114,12 @@ class VisionChecks:
         mine = [Atom(pred, ("robot", n)) for n in around for pred in place.PLACE_PREDICATES]
         out.update(self._place_values(mine, perception))  # it keeps the atoms place answers (mapped landmarks, the floor)
         return out
+
+
+def _without(perception, names: Collection[str]):
+    """``perception`` without the objects ``names`` (its pair features, read with them, dropped too)."""
+    objects = {name: obj for name, obj in perception.objects.items() if name not in names}
+    return dataclasses.replace(perception, objects=objects, pair_cache={})
 
 
 def _told_in(atoms: Sequence[Atom], perception) -> set[Atom]:
