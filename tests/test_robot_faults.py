@@ -244,3 +244,30 @@ def test_an_effect_under_way_is_pending_after_an_experiment_disarmed_its_last_ki
     for _ in range(3):
         faults.step(0.1)
     assert not faults.status()["pending"]
+
+
+def test_a_miss_is_recorded_against_where_the_let_go_item_would_have_landed(monkeypatch):
+    """The served lab's place_miss record, as the sim world's, starts from the item where the let-go would have put
+    it (in the container under the hand, else on the highest support), so the failing Inside is one it changed."""
+    import io
+
+    import numpy as np
+
+    pytest.importorskip("pybullet")
+    from vexm_bt.serve.faults import ServedFaults
+    from vexm_bt.worlds.sim import SimConfig, SimWorld
+
+    world = SimWorld(SimConfig(seed=3, checks="oracle", search="scan"))
+    try:
+        lab = world.lab
+        faults = ServedFaults("", 1, lab, world.truth, lambda topic, msg: None, stream=io.StringIO())
+        props = lab.scene.layout.props
+        rect, z0, _ = props["toolbox"].inner()
+        table = max(props["table"].supports(), key=lambda s: s.z)
+        for point, want in (((rect.cx, rect.cy, z0 + 0.15), Atom("inside", ("hammer", "toolbox"))),
+                            ((table.rect.cx, table.rect.cy, table.z + 0.1), Atom("on", ("hammer", "table"))),
+                            ((table.rect.cx, table.rect.cy, table.z - 0.3), Atom("on", ("hammer", "floor")))):
+            monkeypatch.setattr(lab.scene.robot, "tcp", lambda p=point: np.asarray(p, dtype=float))
+            assert faults._landing("hammer") == {want}
+    finally:
+        world.close()

@@ -19,7 +19,7 @@ from vexm_bt.drivers.goals import GoalStatus
 from vexm_bt.robot.lab_map import load_map
 from vexm_bt.robot.poses import Perception as PosePerception
 from vexm_bt.robot.poses import Poses
-from vexm_bt.robot.search import AROUND_APART, AROUND_STANDOFF, around
+from vexm_bt.robot.search import AROUND_APART, AROUND_STANDOFF, STAND_BACK, around
 from vexm_bt.robot.stances import STEP_CLOSER
 from vexm_bt.vision.geometry import ObjectGeometry
 from vexm_bt.vision.perception import PerceivedObject, Perception
@@ -45,6 +45,16 @@ def test_the_approach_to_the_floor_goes_to_the_item_searched_for_not_the_nearest
         assert run(world.start(step("approach", "robot", "table", "floor"))) is GoalStatus.SUCCEEDED
         x, y, _ = world.robot.pose()
         assert min((near, far), key=lambda p: math.dist(p[:2], (x, y))) == want
+
+
+def test_a_search_for_the_floor_after_an_approach_there_seeks_the_item_it_went_to():
+    near = (0.9, -1.6, 0.02)
+    world, _ = make(pose=(0.2, -1.6, 0.0), atoms=FLOOR + ["(on hammer floor)"], poses={"hammer": near})
+    assert world.search("floor", 30).target == "floor"  # no approach to the floor yet: the floor it is
+    assert run(world.start(step("approach", "robot", "table", "floor"))) is GoalStatus.SUCCEEDED
+    scan = world.search("floor", 30)
+    assert scan.target == "hammer" and scan.visits  # an item's search: it tours the map's places
+    assert world.search("table", 30).target == "table"
 
 
 def test_items_on_the_floor_are_items_not_the_persons_hands_the_checks_place():
@@ -178,7 +188,7 @@ def test_an_unsure_reading_that_the_persons_hand_is_full_is_not_believed(p, open
     free = Atom("free", ("person", "hand"))
     checks.told = {free}  # a view saw their hand
     checks.last = Channel((free,), None, {free: p}, None, {})
-    checks._opened_at_hand = lambda: opened_at_hand
+    checks.opened_at_hand = lambda: opened_at_hand
     assert (free in checks.untold([free])) is untold
 
 
@@ -205,3 +215,23 @@ def test_a_search_for_an_item_the_hand_found_not_there_looks_round_that_place_fi
     visits = world.search("hammer", 30).visits
     assert visits[0].name == "round where it fell" and visits[0].points[0][:2] == pytest.approx(felt[:2])
     assert all(v.name != "round where it fell" for v in world.search("cup", 30).visits)
+
+
+def test_a_search_for_an_item_handed_over_looks_back_from_the_hand_it_was_given_to_first():
+    import types
+
+    world, _ = make(pose=(0.2, -1.6, 0.0), atoms=FLOOR, poses={})
+    given = np.array([1.0, -1.6, 1.05])
+    world.vision = types.SimpleNamespace(let_go="cup", rig=types.SimpleNamespace(opened_at=given), felt={},
+                                         new_state=lambda args: None)
+    assert world.search("cup", 30).visits[0].name == "round where it fell"  # let go, not handed over: it fell
+    world.start(step("hand-over", "robot", "robothand", "cup", "person", "hand")).cancel()
+    first = world.search("cup", 30).visits[0]
+    x, y, yaw = first.stance
+    assert first.name == "back from the hand it was given to" and first.points[0] == pytest.approx(tuple(given))
+    assert math.dist((x, y), given[:2]) == pytest.approx(STAND_BACK)
+    assert x < given[0]  # on the side of the hand where the base stands, facing it
+    assert abs(math.atan2(math.sin(_bearing((x, y), given) - yaw), math.cos(_bearing((x, y), given) - yaw))) < 1e-6
+    assert all(v.name != "back from the hand it was given to" for v in world.search("hammer", 30).visits)
+    world.start(step("grasp", "robot", "robothand", "cup", "floor")).cancel()  # taken again: no longer given
+    assert world.search("cup", 30).visits[0].name == "round where it fell"

@@ -40,6 +40,8 @@ VISITED_NEAR = 0.6  # m: a landmark whose stance the base is this near has been 
 AROUND_STANDOFF = 0.9  # m from where an item was let go that the stances looking round it stand
 AROUND_HEADINGS = 8  # stances tried round it
 AROUND_APART = math.radians(100)  # the least bearing from the base's own, seen from the point, of a stance round it
+STAND_BACK = 1.3  # m from a hand something was handed to that a search for it looks from (the depth reads from 0.8 m)
+BACK_BEARINGS = tuple(math.radians(a) for a in (0, 30, -30, 60, -60))  # off the line through the base, tried in turn
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,6 +86,23 @@ def around(point: Sequence[float], at: Sequence[float], can_stand: Callable[[flo
         if abs(wrap(a - own)) >= AROUND_APART and can_stand(x, y, yaw):
             out.append((-abs(wrap(a - own)), Visit("round where it fell", (x, y, yaw), ((px, py, 0.0),))))
     return [v for _, v in sorted(out, key=lambda kv: kv[0])][:2]
+
+
+def back_from(point: Sequence[float], at: Sequence[float], can_stand: Callable[[float, float, float], bool] = lambda x, y, yaw: True
+              ) -> list[Visit]:
+    """A stance STAND_BACK from a point held up (where the fingers let go of an item at the person's hand), on the
+    side of it where the base stands, facing it, looking at it there: the first that ``can_stand`` allows, or none.
+    A spray bottle handed over was in the person's hand, 0.35 m before the camera: no depth there, the hand and
+    the bottle too near to be recognised; the sweeps where the robot stood and the tour round the room's furniture
+    never looked at the person again (bring 9820 in the robot world)."""
+    px, py, pz = (float(v) for v in point[:3])
+    own = math.atan2(at[1] - py, at[0] - px)
+    for off in BACK_BEARINGS:
+        a = own + off
+        x, y, yaw = px + STAND_BACK * math.cos(a), py + STAND_BACK * math.sin(a), wrap(a + math.pi)
+        if can_stand(x, y, yaw):
+            return [Visit("back from the hand it was given to", (x, y, yaw), ((px, py, pz),))]
+    return []
 
 
 def scan_script():

@@ -77,6 +77,7 @@ class Memory:
     grip_front: bool = False  # taken from the front (a hand pointing down later may tilt it)
     missed: dict[str, list[np.ndarray]] = dataclasses.field(default_factory=dict)  # top grasps that closed on nothing
     sought: str | None = None  # the item a search last looked for: where it lies on the floor, an approach there goes
+    floor_item: str | None = None  # the item the last approach to the floor went to (a search for the floor seeks it)
 
 
 class Robot:
@@ -321,7 +322,7 @@ def _approach(r: Robot, a: dict) -> list[Phase]:
             # the item the search found, else the nearest: a hammer read on the floor by the table, 0.8 m off, drew
             # the approach there while the spray bottle the search had found lay 3 m away (bring 9820)
             sought = [(n, p) for n, p in on_floor if n == r.memory.sought]
-            near = state["item"] = min(sought or on_floor, key=lambda np_: math.dist(np_[1][:2], (x, y)))[0]
+            near = state["item"] = r.memory.floor_item = min(sought or on_floor, key=lambda np_: math.dist(np_[1][:2], (x, y)))[0]
             point = r.grasp_point(near, front=False)
             if isinstance(point, str):
                 return point
@@ -501,6 +502,8 @@ def _pick(r: Robot, item: str, where: str) -> list[Phase]:
                 r.poses.perception.felt_empty(item, state["read"])
         else:
             r.memory.missed.pop(item, None)
+            if r.memory.floor_item == item:
+                r.memory.floor_item = None  # taken up: a later search for the floor is for something else
         r.memory.held, r.memory.hold_height = item, state["hold"]
         r.memory.grip_yaw = body.arm_yaw(body.to_base(r.pose(), state["grip"]))
         r.memory.grip_front = front

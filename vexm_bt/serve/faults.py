@@ -100,6 +100,21 @@ class ServedFaults:
 
     # ------------------------------------------------------------ effects shared by the bridges
 
+    def _landing(self, item: str) -> set[Atom]:
+        """Where ``item``, let go now, would have come to rest but for the fault: in the container whose inside lies
+        under the hand, else on the highest support under it; as the sim world's records, whose fault moves the
+        item from where the action put it (a miss over the toolbox changed Inside there; here it did not, and the
+        dispose's post-check failing on Inside counted as not localised: put-away, 14 of 14 misses)."""
+        tcp, best = self.lab.scene.robot.tcp(), None
+        for name, prop in self.lab.scene.layout.props.items():
+            inner = prop.inner()
+            if inner is not None and inner[0].contains(float(tcp[0]), float(tcp[1])) and tcp[2] >= inner[1]:
+                return {Atom("inside", (item, name))}
+            for sup in prop.supports():
+                if sup.rect.contains(float(tcp[0]), float(tcp[1])) and sup.z <= tcp[2] and (best is None or sup.z > best[1]):
+                    best = (name, sup.z)
+        return {Atom("on", (item, best[0]))} if best is not None else set()
+
     def drop_beside_robot(self, kind: str, step: str, item: str, bearings, let_go: bool = False) -> None:
         """The item falls to the floor beside the robot, mostly out of view (as the sim world's slips and misses).
 
@@ -109,7 +124,7 @@ class ServedFaults:
         before = self.snapshot()
         if let_go:
             before -= {Atom("holding", ("robot", item))}
-            before |= {Atom("free", ("robot", "robothand"))}
+            before |= {Atom("free", ("robot", "robothand"))} | self._landing(item)
         body = lab.scene.robot
         x, y = lab.floor_spot((body.x, body.y), (0.55, 0.9), body.yaw, bearings, item)
         lab.scene.drop(item, x, y, rng=lab.rng)

@@ -31,6 +31,7 @@ from vexm_bt.sim.shapes import parts_extent
 from vexm_bt.sim.truth import FLOOR_REACH, Truth
 
 GRASP_REACH = 0.05  # m: closing fingers take an item whose grasp point is this near the hand's (the grasp checks it)
+GRIP_SURFACE = 0.015  # m: or an item whose surface is this near the hand's grasp point, between its fingers
 SIDEWAYS = (math.radians(70), math.radians(150))  # bearings off the heading where a slipped object lands
 GRIP_CLEARANCE = 0.003  # m: how far above the arm's workspace floor the grasp point stays
 LANDING_SLACK = 0.2  # m: what a dropped thing may tumble or roll from its spot and still be picked up
@@ -70,17 +71,26 @@ class Lab:
         self.rig.arm.between_fingers = self.graspable  # closing fingers stop on it
 
     def graspable(self) -> str | None:
-        """The free item whose grasp point (from above or the front) lies within GRASP_REACH of the robot's
-        grasp point, the nearest: what closing fingers take."""
+        """What closing fingers take: the free item whose grasp point (from above or the front) lies within
+        GRASP_REACH of the robot's, the nearest; else the free item whose surface the hand's grasp point is within
+        GRIP_SURFACE of, the deepest. The second is a long thing held off its middle: a hand closed in the head of a
+        hammer lying on the floor, 13 cm from the middle of its box, took nothing (bring 9818 in the robot world,
+        ten grasps)."""
         scene, tcp = self.scene, self.scene.robot.tcp()
+        free = [item for item in scene.items if not scene.holder_of(item)]
         best, best_d = None, GRASP_REACH
-        for item in scene.items:
-            if scene.holder_of(item):
-                continue
+        for item in free:
             for front in (False, True):
                 d = float(np.linalg.norm(tcp - self.grasp_point(item, front)))
                 if d <= best_d:
                     best, best_d = item, d
+        if best is not None:
+            return best
+        best_d = GRIP_SURFACE
+        for item in free:
+            d = scene.surface_distance(item, tcp)
+            if d <= best_d:
+                best, best_d = item, d
         return best
 
     # -------------------------------------------------------------- phases

@@ -28,6 +28,8 @@ TIME_STEP = 1.0 / 240.0
 SETTLE_SPEED = 0.02  # m/s and rad/s under which an item counts as at rest
 MAX_SETTLE_TIME = 3.0  # s: something still rolling after this is pinned where it is
 LINK_SHIFT = 24  # pybullet's segmentation packs (link + 1) above bit 24
+FLOOR_SINK = 0.06  # m: an item's box this far under the floor has fallen into it (settle lifts it out; a fall sinks 1-3 cm)
+REACH_QUERY = 0.3  # m: beyond this an item's surface counts as out of reach (surface_distance)
 
 
 @dataclasses.dataclass
@@ -60,6 +62,7 @@ class Scene:
         self.version = 0
         self.time = 0.0
         self.holds: dict[str, Hold] = {}
+        self._probe: int | None = None  # a point-sized collision shape for surface_distance
         self.unsettled: set[str] = set()
         self.rest: dict[str, tuple] = {}
         self._released_at: dict[str, float] = {}
@@ -194,6 +197,14 @@ class Scene:
 
     def names(self) -> list[str]:
         return sorted(set(self._segments.values()))
+
+    def surface_distance(self, item: str, point) -> float:
+        """How far a world point lies from an item's surface (negative inside it), up to REACH_QUERY."""
+        if self._probe is None:
+            self._probe = self.pb.createCollisionShape(p.GEOM_SPHERE, radius=1e-3)
+        hits = self.pb.getClosestPoints(bodyA=self.items[item], bodyB=-1, distance=REACH_QUERY, collisionShapeB=self._probe,
+                                        collisionShapePositionB=tuple(float(v) for v in point))
+        return min((float(h[8]) + 1e-3 for h in hits), default=math.inf)
 
     def aabb(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """World bounding box of an item, prop or effector."""
@@ -365,8 +376,7 @@ class Scene:
                 body = self.items[item]
                 lin, ang = self.pb.getBaseVelocity(body)
                 pos, _ = self.pb.getBasePositionAndOrientation(body)
-                if pos[2] < -0.5:  # tunnelled through the floor: put it back on it
-                    self.pb.resetBasePositionAndOrientation(body, (pos[0], pos[1], 0.05), (0, 0, 0, 1))
+                self._out_of_the_floor(body, pos)
                 resting = max(map(abs, lin)) < SETTLE_SPEED and max(map(abs, ang)) < SETTLE_SPEED * 5
                 if resting or self.time - self._released_at.get(item, self.time) > MAX_SETTLE_TIME:
                     quiet[item] = quiet.get(item, 0) + 1
@@ -378,6 +388,21 @@ class Scene:
         self._pin()
         self.touch()
         return ran
+
+    def _out_of_the_floor(self, body: int, pos) -> None:
+        """An item falling through the floor is put back on it: one through it whole upright over where it went
+        through; one partly under it lifted out. A hammer held off its middle, let go over the toolbox with its far
+        end swung down through the toolbox's bottom and the floor, came to rest standing in them, 11 cm under the
+        floor, where no camera saw it (put-away 9846 in the robot world)."""
+        lo, hi = self.pb.getAABB(body)
+        if hi[2] < 0.0:
+            self.pb.resetBasePositionAndOrientation(body, (pos[0], pos[1], 0.05), (0, 0, 0, 1))
+        elif lo[2] < -FLOOR_SINK:
+            _, orn = self.pb.getBasePositionAndOrientation(body)
+            self.pb.resetBasePositionAndOrientation(body, (pos[0], pos[1], pos[2] - lo[2] + 0.005), orn)
+        else:
+            return
+        self.pb.resetBaseVelocity(body, (0, 0, 0), (0, 0, 0))
 
     def _pin(self) -> None:
         # what rests stays put: physics bursts for one item must not nudge the others

@@ -37,7 +37,7 @@ from vexm_bt.records import FaultRecord, SearchHandle
 from vexm_bt.robot.faults import FaultFeed, Settled
 from vexm_bt.robot.poses import Perception, Poses, TruthPerception
 from vexm_bt.robot.rig import RobotRig
-from vexm_bt.robot.search import VISITED_NEAR, FreshView, RobotScan, Visit, around, places_to_visit
+from vexm_bt.robot.search import VISITED_NEAR, FreshView, RobotScan, Visit, around, back_from, places_to_visit
 from vexm_bt.robot.skills import Robot, start_skill
 from vexm_bt.worlds.base import World
 
@@ -93,6 +93,7 @@ class RobotWorld(World):
         self._step = ""  # the step acting now: the faults drained at its end are its
         self._lost_at: dict[str, np.ndarray] = {}  # item -> where the hand last lost it (a search looks round there first)
         self._carrying: tuple[tuple[float, float, float], str] | None = None  # where the last step began, the item held then
+        self._handed: set[str] = set()  # items a hand-over step let go of since they were last grasped
         self.vision = None
         self._busy = threading.Lock()  # one use of the vision checks at a time (a look's thread, or a call here)
         self._looked: tuple | None = None  # ((atoms, expected), goal) of the look whose answer check() takes
@@ -140,6 +141,10 @@ class RobotWorld(World):
         held = self.robot.memory.held
         self._carrying = (self.robot.pose(), held) if held and self.robot.dev.arm.state().holds_something else None
         self._step = step.name
+        if step.action == "hand-over":
+            self._handed.add(step.args[2])
+        elif step.action == "grasp":
+            self._handed.discard(step.args[2])
         handle = start_skill(self.robot, step.name, step.action, step.args)
         if self.fault_feed is None:
             return handle
@@ -167,6 +172,11 @@ class RobotWorld(World):
     def search(self, target: str, budget: int) -> SearchHandle:
         # an item may lie anywhere: the scan tours the map's surfaces; the person and the landmarks it only turns for
         self._note_slip()
+        if target == "floor" and self.robot.memory.floor_item is not None:
+            # the floor is in every view: a search for it after an approach there failed seeks what the approach went
+            # to (a false hammer read under the table drew ten approaches there, each search for the floor done at
+            # once, the real one never looked for: put-away 9816)
+            target = self.robot.memory.floor_item
         if target == "hand":
             visits = self._to_the_persons_front()
         elif target in self.rig.map.landmarks or target == "person":
@@ -176,20 +186,23 @@ class RobotWorld(World):
         return RobotScan(self.robot, target, budget, self._sight, visits)
 
     def _round_where_lost(self, item: str) -> list[Visit]:
-        """For a search for an item: the stances round where the hand last lost it, if it did (:func:`around`)."""
+        """For a search for an item: the stance back from the person's hand where a hand-over let go of it
+        (:func:`back_from`), and those round where the hand last lost it (:func:`around`), where it did."""
         self.robot.memory.sought = item
-        vision = self.vision
+        vision, first = self.vision, []
         if vision is not None and vision.let_go == item and vision.rig.opened_at is not None:
+            if item in self._handed:  # handed over: in the person's hand, seen from where the camera can tell
+                first = back_from(vision.rig.opened_at, self.robot.pose(), self.robot.free_pose)
             self._lost_at[item] = np.array(vision.rig.opened_at, dtype=float)
         if vision is not None and vision.felt.get(item):
             # where the hand found it not to be: seen from the far side, an item read 8 cm beyond its middle from here
             # (its far part) is read on the near side of it, outside what the hand ruled out (bring 9846)
             self._lost_at[item] = vision.felt[item][-1]
         if item not in self._lost_at:
-            return []
+            return first
         # let go of, or slipped, and not where it should be: it fell near there, maybe behind what it was let go
         # over (kept past a grasp on a false reading of it elsewhere, which opened and closed the fingers: 9825)
-        return around(self._lost_at[item], self.robot.pose(), self.robot.free_pose)
+        return first + around(self._lost_at[item], self.robot.pose(), self.robot.free_pose)
 
     def _to_the_persons_front(self) -> list[Visit]:
         """For a search for the person's hand: where the approach to the person stands (their front, by the way they

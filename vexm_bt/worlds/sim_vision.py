@@ -519,7 +519,7 @@ class VisionChecks:
         to 0.5, with nothing let go of at their hand since (what fills it is what the robot gives). The hands
         detector read the empty hand of a person waiting for a cup holding at 0.71; the repair believed the hand
         full, and no hand-over could be planned (bring 9843 in the robot world, faults off)."""
-        return atom == Atom("free", ("person", "hand")) and UNSURE_FULL <= p < 0.5 and not self._opened_at_hand()
+        return atom == Atom("free", ("person", "hand")) and UNSURE_FULL <= p < 0.5 and not self.opened_at_hand()
 
     def _look_below_the_hand_over(self, atoms: Sequence[Atom], expected: Sequence[bool] | None,
                                   values: dict[Atom, float]) -> None:
@@ -535,7 +535,7 @@ class VisionChecks:
                 and (expected is None or expected[k]) and values.get(a, 0.0) >= 0.5]
         free = Atom("free", ("person", "hand"))
         hand = self.located.get("hand")
-        unsure_free = free in atoms and self._opened_at_hand() and values.get(free, 0.0) < 0.5
+        unsure_free = free in atoms and self.opened_at_hand() and values.get(free, 0.0) < 0.5
         if not held and not unsure_free:
             return
         self._turn_to(np.array([opened_at[0], opened_at[1], 0.0]))
@@ -759,11 +759,11 @@ class VisionChecks:
         hand-over left the crop no person's hand to read (P(close) 0.15), and the cup in it was read as a bottle;
         the hand was seen holding at 0.98. A dropped item lies below (:meth:`_look_below_the_hand_over`)."""
         hand = perception.objects.get("hand") if perception is not None else None
-        if hand is None or hand.holding is None or self.let_go is None or not arm.holds_nothing or not self._opened_at_hand():
+        if hand is None or hand.holding is None or self.let_go is None or not arm.holds_nothing or not self.opened_at_hand():
             return 0.0
         return hand.prob * hand.holding
 
-    def _opened_at_hand(self) -> bool:
+    def opened_at_hand(self) -> bool:
         """Whether the fingers last opened within LET_GO_AT_HAND of where the person's hand was last located."""
         opened_at, hand = self.rig.opened_at, self.located.get("hand")
         return (opened_at is not None and hand is not None
