@@ -99,6 +99,23 @@ def test_a_hand_seen_low_is_the_one_hanging_at_their_side_not_the_one_held_out()
     assert set(checks.located) == {"person"}  # the hand seen where they were is not theirs any more
 
 
+def test_a_hand_held_out_nearer_than_the_depth_reads_is_put_its_reach_before_their_body():
+    """A hand held out 0.65 m from the camera reads no depth (the sensor's least range is 0.8 m): it is put on its
+    ray HAND_AHEAD before the person's body, not at the ray's far end beside the body."""
+    checks = _checks()
+    pose = _camera(yaw=math.pi / 2)
+    body = np.array([0.0, 1.0])
+    for hand in ((0.1, 0.65, 1.1), (-0.15, 0.7, 1.05)):
+        checks.located.clear()
+        u, v, _ = _project(pose, hand)
+        assert math.dist(hand[:2], body) == pytest.approx(HAND_AHEAD, abs=0.03)
+        seen = _person(pose, (1.0, 0.0), hand=((u - 8.0, v - 8.0, u + 8.0, v + 8.0), 0.0))
+        seen.objects["hand"].centre_depth = (0.0, 1.0)  # every pixel at its centre a hole
+        checks._remember(seen)
+        assert checks.located["person"][:2] == pytest.approx(body, abs=0.02)
+        assert checks.located["hand"] == pytest.approx(hand, abs=0.03)
+
+
 class _Seen(PosePerception):
     def __init__(self, where):
         self.where = where

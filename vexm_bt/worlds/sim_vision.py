@@ -47,7 +47,7 @@ from vexm_bt.robot.map_reads import (
 )
 from vexm_bt.robot.opening_read import open_probability
 from vexm_bt.robot.plane import Rect
-from vexm_bt.robot.poses import HAND_REACH
+from vexm_bt.robot.poses import HAND_AHEAD, HAND_REACH
 from vexm_bt.robot.xtion import XTION
 from vexm_bt.vision.geometry import CameraPose
 from vexm_bt.vision.grasp import at_hand
@@ -216,7 +216,11 @@ class VisionChecks:
         if prob >= 0.5 and points:
             self.located["person"] = rig.to_world(points[0])
             hand = perception.objects.get("hand")  # the hand that takes things (perception.the_taking_hand)
-            point = _point_towards(perception.pose, hand, points[0], PERSON_HAND) if hand is not None and hand.prob >= 0.5 else None
+            # nearer than the depth reads, a hand held out is HAND_AHEAD before their body on its ray, not at its far end
+            # by the body: read 0.8 m off, at the sensor's least range, a hand 0.53 m off was put 0.16 m from the
+            # person's middle, and the robot's gripper, sent there, stopped 0.2 m short of it (bring 9826, 9820)
+            point = (_point_towards(perception.pose, hand, points[0], PERSON_HAND, ahead=HAND_AHEAD)
+                     if hand is not None and hand.prob >= 0.5 else None)
             if point is not None and float(np.hypot(*(point - points[0])[:2])) <= HAND_REACH:
                 self._locate_hand(perception.pose, hand, point, points[0])
             person = self.located["person"]  # a hand seen before they walked off is not where they are now
@@ -1180,11 +1184,13 @@ def _points_needed(obj) -> int:
     return MIN_POINTS if obj.geometry.has_points else 1
 
 
-def _point_towards(pose: CameraPose, obj, target: np.ndarray, width: float) -> np.ndarray | None:
+def _point_towards(pose: CameraPose, obj, target: np.ndarray, width: float, ahead: float | None = None) -> np.ndarray | None:
     """Where a perceived object is, as seen from ``pose``, for a reading of whether it is at ``target`` (base frame):
     its box's centre at the depth read there; where that reads no depth and the box is wider than ``width`` metres
-    at the sensor's far limit, the object is nearer than the sensor's least range, and the point nearest ``target``
-    on that stretch of the ray through the box's centre counts. None: nothing to tell."""
+    at the sensor's far limit, the object is nearer than the sensor's least range, and on that stretch of the ray
+    through the box's centre the point nearest ``target`` counts, or with ``ahead`` the first point that far from
+    ``target`` across the floor (a hand held out before a body at ``target``; the nearest point where the ray comes
+    no nearer). None: nothing to tell."""
     x0, y0, x1, y1 = obj.box
     depth, holes = obj.centre_depth
     if depth > 0:
@@ -1194,7 +1200,20 @@ def _point_towards(pose: CameraPose, obj, target: np.ndarray, width: float) -> n
     far = _box_centre_at(pose, obj.box, DEPTH_RANGE[0])  # the ray, from the eye to the least range
     ray = far - pose.eye
     t = float(np.clip((target - pose.eye) @ ray / (ray @ ray), 0.0, 1.0))
+    if ahead is not None:
+        t = _first_at(pose.eye[:2] - target[:2], ray[:2], ahead, t)
     return pose.eye + t * ray
+
+
+def _first_at(offset: np.ndarray, step: np.ndarray, radius: float, otherwise: float) -> float:
+    """The least t in [0, 1] where ``offset + t * step`` (a 2-vector) is ``radius`` long, where it starts longer;
+    else ``otherwise``."""
+    a, b, c = float(step @ step), 2.0 * float(offset @ step), float(offset @ offset) - radius * radius
+    disc = b * b - 4.0 * a * c
+    if a <= 0.0 or c <= 0.0 or disc < 0.0:
+        return otherwise
+    t = (-b - math.sqrt(disc)) / (2.0 * a)
+    return t if 0.0 <= t <= 1.0 else otherwise
 
 
 def _centre_behind(points: np.ndarray, eye) -> np.ndarray:
