@@ -375,8 +375,7 @@ class Scene:
             for item in list(self.unsettled):
                 body = self.items[item]
                 lin, ang = self.pb.getBaseVelocity(body)
-                pos, _ = self.pb.getBasePositionAndOrientation(body)
-                self._out_of_the_floor(body, pos)
+                self._out_of_the_floor(body, *self.pb.getBasePositionAndOrientation(body))
                 resting = max(map(abs, lin)) < SETTLE_SPEED and max(map(abs, ang)) < SETTLE_SPEED * 5
                 if resting or self.time - self._released_at.get(item, self.time) > MAX_SETTLE_TIME:
                     quiet[item] = quiet.get(item, 0) + 1
@@ -389,7 +388,7 @@ class Scene:
         self.touch()
         return ran
 
-    def _out_of_the_floor(self, body: int, pos) -> None:
+    def _out_of_the_floor(self, body: int, pos, orn) -> None:
         """An item falling through the floor is put back on it: one through it whole upright over where it went
         through; one partly under it lifted out. A hammer held off its middle, let go over the toolbox with its far
         end swung down through the toolbox's bottom and the floor, came to rest standing in them, 11 cm under the
@@ -398,7 +397,6 @@ class Scene:
         if hi[2] < 0.0:
             self.pb.resetBasePositionAndOrientation(body, (pos[0], pos[1], 0.05), (0, 0, 0, 1))
         elif lo[2] < -FLOOR_SINK:
-            _, orn = self.pb.getBasePositionAndOrientation(body)
             self.pb.resetBasePositionAndOrientation(body, (pos[0], pos[1], pos[2] - lo[2] + 0.005), orn)
         else:
             return
