@@ -190,3 +190,15 @@ def test_a_hand_held_out_read_beyond_their_body_is_held_out_beyond_them():
                                         "hand beyond": checks.located["hand beyond"]}))
     assert poses.see_person() and poses.facing_seen
     assert poses.person_seen[2] == pytest.approx(math.pi / 2, abs=0.02)  # they face away from the robot
+
+
+@pytest.mark.parametrize("width, depth, kept", [
+    (277.0, 3.19, False),  # a box over a shelf and the wall: 3 m across at the depth read at its centre
+    (60.0, 3.19, True),  # a person there: 0.66 m
+    (220.0, 1.2, True),  # a near person with an arm held out: 0.91 m
+    (277.0, 1.2, True),  # the same box 1.2 m off: 1.15 m
+    (277.0, 1.8, False)])  # 1.8 m off: 1.72 m
+def test_a_person_box_wider_than_anyone_is_no_person(width, depth, kept):
+    checks = _checks()
+    box = (160.0 - width / 2, 20.0, 160.0 + width / 2, 220.0)
+    assert ("person" in checks.vet(_person(_camera(math.pi / 2), (depth, 0.0), box=box)).objects) is kept

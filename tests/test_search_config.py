@@ -29,3 +29,13 @@ def test_bad_fields():
     with pytest.raises(ValueError, match="list"):
         SearchConfig.from_json({"channels": 3})
     assert SearchConfig.from_json({"workers": 3.0}).workers == 3
+
+
+def test_recall_fields_default_off_and_round_trip():
+    from vexm_bt.search.config import SearchConfig
+
+    old = SearchConfig.from_json({"seed": 3})  # a config written before the fields: the old rule
+    assert old.recall_pixels == 0.0 and old.env_kwargs()["recall"] is None
+    new = SearchConfig.from_json({**old.to_json(), "recall_pixels": 144.0, "recall_slope": 0.75})
+    assert new.env_kwargs()["recall"] == (144.0, 0.75)
+    assert SearchConfig.from_json(new.to_json()) == new

@@ -164,3 +164,24 @@ def test_floor_seen_looking_down_with_nearer_rows_brighter(cache):
     # looking at the ceiling there is no floor
     up = look(env.boxes, env.camera, *env.pose, 0.0, LIMITS.tilt_max, env._floor_extent(env.scene))
     assert not any(s.name == "floor" for s in up)
+
+
+def test_recall_by_pixels_is_the_lab_detectors_and_a_view_reads_alike(cache):
+    """With ``recall`` a small thing is seldom in the map, a large one mostly, and the same view twice reads the same."""
+    from types import SimpleNamespace
+
+    from vexm_bt.search.env import recall_at
+
+    assert recall_at(144.0, 144.0, 0.75) == pytest.approx(0.5)
+    assert recall_at(30.0, 144.0, 0.75) < 0.12 < 0.88 < recall_at(1600.0, 144.0, 0.75)
+    env = SearchEnv(layout_seeds=range(3), cache=cache, drop_prob=0.0, box_jitter=0.0, recall=(144.0, 0.75))
+    env.reset(seed=1, options={"start": "fell", "layout_seed": 1})
+    item = next(n for n, t in env.scene.things.items() if t.cls == "cup" or t.cls == "spanner" or t.cls == "hammer")
+    rng = np.random.default_rng(0)
+    small = [env._detected(SimpleNamespace(name=item, pixels=30.0), ("view", k), rng) for k in range(400)]
+    large = [env._detected(SimpleNamespace(name=item, pixels=3000.0), ("other", k), rng) for k in range(400)]
+    assert sum(small) < 60 and sum(large) > 360
+    again = [env._detected(SimpleNamespace(name=item, pixels=144.0), ("view", 7), rng) for _ in range(20)]
+    assert len(set(again)) == 1
+    # the furniture is the robot's map: recall leaves it to drop_prob (0 here)
+    assert env._detected(SimpleNamespace(name="table", pixels=30.0), ("view", 0), rng)

@@ -78,3 +78,41 @@ def test_resume_state_round_trips_and_refuses_other_settings(tmp_path):
     assert all((opt2.state[p]["square_avg"] == 0.5).all() for p in again.parameters())
     with pytest.raises(ValueError, match="lr"):
         _load_resume(tmp_path / RESUME, dataclasses.replace(TINY, lr=1.0), again, opt2)
+
+
+def test_a_fine_tune_starts_from_the_weights_it_is_given_and_refuses_another_network(tmp_path, monkeypatch):
+    from vexm_bt.errors import ModelFileError
+    from vexm_bt.search import train as training
+
+    start = tmp_path / "start"
+    start.mkdir()
+    net = SearchNet.from_config(TINY)
+    torch.save(net.state_dict(), start / WEIGHTS)
+    TINY.save(start / WEIGHTS.replace(".pt", ".json"))
+    with pytest.raises(ModelFileError, match="not the one this config describes"):
+        train(dataclasses.replace(TINY, hidden=16), tmp_path / "other", progress=False, init=start / WEIGHTS)
+    loaded = {}
+
+    class Stop(Exception):
+        pass
+
+    def no_workers(model, *args, **kwargs):  # the weights are in the model before any worker starts
+        loaded.update({k: v.clone() for k, v in model.state_dict().items()})
+        raise Stop
+
+    monkeypatch.setattr(training.SearchNet, "share_memory", no_workers)
+    with pytest.raises(Stop):
+        train(TINY, tmp_path / "same", progress=False, init=start / WEIGHTS)
+    assert all(torch.equal(loaded[k], v) for k, v in net.state_dict().items())
+
+
+def test_a_fine_tunes_manifest_names_the_weights_it_started_from(tmp_path):
+    import hashlib
+
+    from vexm_bt.search.train import init_record
+
+    start = tmp_path / "start.pt"
+    start.write_bytes(b"weights")
+    assert init_record(None) == {}
+    assert init_record(start) == {"init": {"file": str(start), "sha256": hashlib.sha256(b"weights").hexdigest()}}
+    assert init_record(tmp_path / "gone.pt")["init"]["sha256"] is None

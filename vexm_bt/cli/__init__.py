@@ -305,7 +305,7 @@ def cmd_train(args) -> int:
         return cli_vision.cmd_train(args)
     from vexm_bt.search.config import TEST_LAYOUTS_START
     from vexm_bt.search.evaluate import evaluate
-    from vexm_bt.search.train import WEIGHTS, train, write_manifest
+    from vexm_bt.search.train import WEIGHTS, init_record, train, write_manifest
 
     config = _search_config(args)
     if args.test_episodes < 1:
@@ -314,8 +314,10 @@ def cmd_train(args) -> int:
     if out.exists() and not out.is_dir():
         raise VexmError("--out exists and is not a folder", source=str(out), fix="give a folder path")
     progress = not args.no_progress and sys.stderr.isatty()
+    start = init_record(args.init)
     try:
-        summary = train(config, out, progress=progress, resume=not args.no_resume, log=lambda line: print(line, file=sys.stderr, flush=True))
+        summary = train(config, out, progress=progress, resume=not args.no_resume,
+                        log=lambda line: print(line, file=sys.stderr, flush=True), init=args.init)
     except ValueError as exc:  # a resume file from other settings
         raise VexmError(str(exc), fix="delete the resume file, or pass --no-resume") from None
     print(f"trained {summary['steps']} steps in {summary['wall_s']:.0f} s; weights in {out / WEIGHTS}", file=sys.stderr)
@@ -323,7 +325,7 @@ def cmd_train(args) -> int:
         return EXIT_OK
     metrics = evaluate(out / WEIGHTS, args.test_episodes, TEST_LAYOUTS_START, config.starts)
     greedy = evaluate(out / WEIGHTS, args.test_episodes, TEST_LAYOUTS_START, config.starts, baselines=False, greedy=True)
-    write_manifest(out, "vexm " + shlex.join(args.argv), config, summary, metrics, {"metrics_greedy": greedy["policy"]})
+    write_manifest(out, "vexm " + shlex.join(args.argv), config, summary, metrics, {"metrics_greedy": greedy["policy"], **start})
     print(json.dumps({k: metrics[k] for k in ("policy", "random", "scan")}), flush=True)
     return EXIT_OK
 

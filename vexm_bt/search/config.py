@@ -59,7 +59,14 @@ class SearchConfig:
     max_steps: int = 30
     """Step limit of one search episode."""
     drop_prob: float = 0.1
-    """Chance a visible object's detection is missing from a map."""
+    """Chance a visible object's detection is missing from a map (with ``recall_pixels``: furniture only)."""
+    recall_pixels: float = 0.0
+    """With it, an item or the person is in a map (and the target found) with the visual stream's recall for its visible
+    pixels: sigmoid(ln(pixels / recall_pixels) / recall_slope), the same draw for the same view of an episode, as the
+    deterministic detector gives. 0: the old rule (``min_pixels`` and ``drop_prob``), under which a spanner of 30 px counts
+    as found where the lab's detector sees none below 50. Measured by ``python -m vexm_bt.search.recall``."""
+    recall_slope: float = 0.73
+    """The spread of that recall curve, in ln pixels."""
     box_jitter: float = 0.05
     """Standard deviation of each box edge's noise, as a share of the box's size."""
     min_pixels: float = 30.0
@@ -121,6 +128,7 @@ class SearchConfig:
             "max_steps": self.max_steps,
             "map_size": (self.map_width, self.map_height),
             "drop_prob": self.drop_prob,
+            "recall": (self.recall_pixels, self.recall_slope) if self.recall_pixels > 0 else None,
             "box_jitter": self.box_jitter,
             "min_pixels": self.min_pixels,
             "step_cost": self.step_cost,

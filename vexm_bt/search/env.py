@@ -65,6 +65,14 @@ def apply_action(scene: Scene, pose: tuple[float, float, float], head: tuple[flo
     return pose, head, False
 
 
+MOVABLE_CLASSES = (*ITEM_CLASSES, "person")  # what the lab's stream reads from pixels; the furniture is the robot's map
+
+
+def recall_at(pixels: float, half: float, slope: float) -> float:
+    """The visual stream's recall of a thing with ``pixels`` visible: 0.5 at ``half``, logistic in ln pixels."""
+    return 1.0 / (1.0 + math.exp(-math.log(max(pixels, 1e-6) / half) / slope))
+
+
 class SearchEnv(gym.Env):
     """Search the lab for one object; one step is one egocentric action."""
 
@@ -79,6 +87,7 @@ class SearchEnv(gym.Env):
         drop_prob: float = 0.1,
         box_jitter: float = 0.05,
         min_pixels: float = 30.0,
+        recall: tuple[float, float] | None = None,
         step_cost: float = 0.0,
         relations: bool = True,
         floor: bool = True,
@@ -97,6 +106,8 @@ class SearchEnv(gym.Env):
         self.drop_prob = drop_prob
         self.box_jitter = box_jitter
         self.min_pixels = min_pixels
+        self.recall = recall  # (pixels at recall 0.5, slope in ln pixels) of items and the person; None: drop_prob
+        self._draws: dict[tuple, float] = {}  # (view, thing) -> its detection draw this episode: a view read twice reads alike
         self.step_cost = step_cost
         self.relations = relations
         self.floor = floor
@@ -140,6 +151,7 @@ class SearchEnv(gym.Env):
         if start is None:
             raise RuntimeError(f"no '{kind}' start with the target out of view in {LAYOUT_TRIES} layouts")
         self._start = start
+        self._draws = {}
         self.scene = start.scene
         self.boxes = BoxSet.of(self.scene.things)
         self.target = start.target
@@ -205,7 +217,7 @@ class SearchEnv(gym.Env):
         names: list[str] = []
         w, h = self.camera.width, self.camera.height
         for s in seen:
-            if rng.random() < self.drop_prob:
+            if not self._detected(s, key, rng):
                 continue
             x0, y0, x1, y1 = s.box
             bw, bh = x1 - x0, y1 - y0
@@ -223,6 +235,14 @@ class SearchEnv(gym.Env):
             dets, rels, size=self.map_size, reference=(w, h), depth_range=(self.camera.min_depth, self.camera.max_depth)
         )
         return self.target in names
+
+    def _detected(self, seen, view: tuple, rng) -> bool:
+        """Whether the detector reports ``seen`` in this view: an item or the person with the stream's recall for its
+        visible pixels (drawn once per view and episode), anything else but for ``drop_prob``."""
+        if self.recall is None or self._cls(seen.name) not in MOVABLE_CLASSES:
+            return rng.random() >= self.drop_prob
+        draw = self._draws.setdefault((view, seen.name), float(rng.random()))
+        return draw < recall_at(seen.pixels, *self.recall)
 
     def _floor_extent(self, scene: Scene) -> tuple[float, float] | None:
         return scene.floor_extent if self.floor else None

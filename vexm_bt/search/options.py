@@ -15,5 +15,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="any other SearchConfig field")
     parser.add_argument("--test-episodes", type=int, default=100, help="held-out episodes per start kind for the manifest")
     parser.add_argument("--no-test", action="store_true", help="skip the held-out evaluation and the manifest")
+    parser.add_argument("--init", metavar="PATH", help="start from these policy weights (the same network), not fresh ones")
     parser.add_argument("--no-resume", action="store_true", help="start afresh even if a resume file is there")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (the default when not on a terminal)")

@@ -26,6 +26,7 @@ from pathlib import Path
 import torch
 import torch.multiprocessing as mp
 
+from vexm_bt.errors import ModelFileError
 from vexm_bt.search.agent import SearchAgent
 from vexm_bt.search.config import TEST_LAYOUTS_START, VAL_LAYOUTS_START, SearchConfig
 from vexm_bt.search.evaluate import evaluate
@@ -123,6 +124,7 @@ def train(
     progress: bool = True,
     resume: bool = True,
     log: Callable[[str], None] | None = None,
+    init: Path | str | None = None,
 ) -> dict:
     """Train until ``config.total_steps``; returns steps, wall time, losses and the validation history.
 
@@ -131,6 +133,8 @@ def train(
         progress: show a rich progress bar.
         resume: carry on from ``out_dir/search_policy.resume.pt`` if it is there.
         log: called with one line at each evaluation (e.g. ``print``).
+        init: a policy's weights (``search_policy.pt``, the same network) to start from instead of fresh ones, when
+            there is no resume file: a fine-tune on a changed environment.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -143,6 +147,13 @@ def train(
         saved = _load_resume(resume_path, config, model, optimiser)
         steps0, wall0, best = int(saved["steps"]), float(saved["wall_s"]), float(saved["best"])
         history = json.loads(saved["history"])
+    elif init is not None:
+        start = SearchAgent.load(init).model  # a bad file is a one-line ModelFileError
+        try:
+            model.load_state_dict(start.state_dict())
+        except RuntimeError:
+            raise ModelFileError("its network is not the one this config describes", source=str(init),
+                                 fix="fine-tune with the config the weights were trained with (--config)") from None
     model.share_memory()
     optimiser.share_memory()
 
@@ -258,6 +269,15 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def init_record(init: Path | str | None) -> dict:
+    """The manifest's note of the weights a fine-tune starts from, taken before training writes its own (the two
+    may be one path)."""
+    if not init:
+        return {}
+    path = Path(init)
+    return {"init": {"file": str(path), "sha256": sha256(path) if path.is_file() else None}}
+
+
 def write_manifest(
     out_dir: Path, command: str, config: SearchConfig, summary: dict, metrics: dict | None, extra: dict | None = None
 ) -> Path:
@@ -314,17 +334,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     config = _parse_set(args.set, dataclasses.replace(config, **overrides))
     out = Path(args.out)
+    start = init_record(args.init)
     progress = not args.no_progress and sys.stderr.isatty()
-    summary = train(
-        config, out, progress=progress, resume=not args.no_resume, log=lambda line: print(line, file=sys.stderr, flush=True)
-    )
+    summary = train(config, out, progress=progress, resume=not args.no_resume,
+                    log=lambda line: print(line, file=sys.stderr, flush=True), init=args.init)
     print(f"trained {summary['steps']} steps in {summary['wall_s']:.0f} s; weights in {out / WEIGHTS}", file=sys.stderr)
     if args.no_test:
         return 0
     metrics = evaluate(out / WEIGHTS, args.test_episodes, TEST_LAYOUTS_START, config.starts)
     greedy = evaluate(out / WEIGHTS, args.test_episodes, TEST_LAYOUTS_START, config.starts, baselines=False, greedy=True)
     command = "python -m vexm_bt.search.train " + shlex.join(argv)
-    write_manifest(out, command, config, summary, metrics, {"metrics_greedy": greedy["policy"]})
+    write_manifest(out, command, config, summary, metrics, {"metrics_greedy": greedy["policy"], **start})
     print(json.dumps({k: metrics[k] for k in ("policy", "random", "scan")}, indent=None), flush=True)
     return 0
 

@@ -46,7 +46,7 @@ from vexm_bt.robot.map_reads import (
     world_points,
 )
 from vexm_bt.robot.opening_read import open_probability
-from vexm_bt.robot.plane import Rect
+from vexm_bt.robot.plane import Rect, wrap
 from vexm_bt.robot.poses import HAND_AHEAD, HAND_REACH
 from vexm_bt.robot.xtion import XTION
 from vexm_bt.vision.geometry import CameraPose
@@ -104,6 +104,21 @@ VIEW_RELATIONS = ("left", "right", "behind")  # read from where things lie as th
 VIEW_SURE = 0.3  # p of a detection from which where it lies tells those
 FOOTPRINT_HALF = (0.02, 0.3)  # m: the least and most half width of a floor rectangle read from points
 CLEAR_SEEN = 0.8  # p(item) from which its points seen clear of a container say it is not in it
+BASE_SAME = 1e-3  # m and rad: the base moved less than this between two frames, they are one view
+PERSON_WIDEST = 1.5  # m: a person with an arm held out to the side spans less than this
+EDGE_SURE = 0.3  # p(target) from which a search's look at a box cut by the border looks at it whole
+EDGE_LOOK_DEPTH = 2.0  # m along the ray to a box's middle where the depth reads nothing there
+
+
+def _wider_than_a_person(perception) -> bool:
+    """Whether the person's box, at the depth read at its centre, is wider than anyone with their arm held out."""
+    person = perception.objects["person"]
+    depth = person.centre_depth[0]
+    return depth > 0 and (person.box[2] - person.box[0]) * depth / perception.pose.fx > PERSON_WIDEST
+
+
+def _same_base(a: tuple[float, float, float], b: tuple[float, float, float]) -> bool:
+    return abs(a[0] - b[0]) < BASE_SAME and abs(a[1] - b[1]) < BASE_SAME and abs(wrap(a[2] - b[2])) < BASE_SAME
 
 
 class VisionChecks:
@@ -136,6 +151,7 @@ class VisionChecks:
         self._furniture = None  # the fixed furniture as the search environment's boxes, built at the first search
         self.told: set[Atom] = set()  # the Free atoms of the last check read in a view that saw their hand
         self.fixes: list = []  # the rig's relocalisations since the world last drained them (vexm_bt/robot/relocalize.py)
+        self._base_at: tuple[float, float, float] | None = None  # the odometry when the buffer's frames were taken
         if stream is not None and hasattr(rig, "own_hand"):  # the arm's joints say where the robot's own hand is (its kinematics)
             stream.own_hand = rig.own_hand
             stream.own_hand_empty = lambda: rig.arm_state().holds_nothing  # and its fingers whether it holds nothing
@@ -177,7 +193,14 @@ class VisionChecks:
             self.stream.push(shot.rgb, shot.depth, pose)
 
     def _fill(self) -> None:
-        # a new frame every time, and enough to fill the buffer when the state (or the view) is new
+        # a new frame every time, and enough to fill the buffer when the state (or the view) is new. The camera's pose
+        # is in the base's frame, so a turn or a drive of the base leaves it as it was: the odometry tells that view
+        # apart. Without it a search's look after a turn stacked two frames of the last view with one of the new: a
+        # person the new view showed at 0.99 read 0.33, and the next turn's view, without them, 0.66 (lab search 3006)
+        base = self.rig.odometry()
+        if self._base_at is not None and not _same_base(base, self._base_at):
+            self.stream.reset()
+        self._base_at = base
         pose = self._pose()
         same_view = self.stream.pose is not None and same_pose(self.stream.pose, pose)
         self._capture(max(1, self.stream.buffer - (len(self.stream.frames) if same_view else 0)))
@@ -794,13 +817,15 @@ class VisionChecks:
         drove to the wall where such a person was read (bring 9822). The box over the shelf reached the floor
         0.4 m before it: where the feet would be says less than the depth the body is read at. Nor is it a person
         where the depth reads nothing at their box's centre (not one that fills the image's height) and the feet
-        stand well within the sensor's range (a box over a far wall, its feet 2.75 m off: seed 3002)."""
+        stand well within the sensor's range (a box over a far wall, its feet 2.75 m off: seed 3002). Nor where their
+        box, at the depth read at its centre, is wider than PERSON_WIDEST (a box over a shelf and the wall 277 px wide
+        read 3.2 m off, 3 m across, found for the person at 0.93: lab search 3003)."""
         perception = self._without_felt_empty(perception)
         prob, body, feet = self._person_readings(perception)
         if prob == 0.0:
             return perception
         if body is not None:
-            misplaced = self._no_one_stands(self.rig.to_world(body))
+            misplaced = self._no_one_stands(self.rig.to_world(body)) or _wider_than_a_person(perception)
         elif feet is not None:
             unread = perception.objects["person"].centre_depth[1] >= NO_DEPTH
             near = float(np.hypot(*(feet - perception.pose.eye)[:2])) <= DEPTH_RANGE[1] - UNREAD_SLACK
@@ -1032,8 +1057,28 @@ class VisionChecks:
         self._localize()
         self.last = self._read_view([atom])
         p = self.last.V.get(atom, 0.0)
+        if p >= EDGE_SURE and self._look_at_whole(self.last.perception.objects.get(target), self.last.perception):
+            self.last = self._read_view([atom])
+            p = self.last.V.get(atom, 0.0)
         self._write_map(f"search-{target}")
         return p
+
+    def _look_at_whole(self, obj, perception) -> bool:
+        """Turn the head to the middle of ``obj``'s box where the frame's border cuts it; False where it does not, or
+        the head points there already. A box at the border is part of a thing, or a thing the detector half made up:
+        of a policy's fault-started lab searches, eight of the thirteen that failed ended on one (a spanner half out of
+        view read 0.58, a cup 9 px wide at the border 0.69, a bottle in the top corner where none was 0.64), and the
+        whole view tells them apart."""
+        if obj is None:
+            return False
+        width, height = perception.image_size
+        x0, y0, x1, y1 = obj.box
+        if min(x0, y0, width - x1, height - y1) > EDGE_SLACK:
+            return False
+        pose = perception.pose
+        depth = obj.centre_depth[0] if obj.centre_depth[0] > 0 else EDGE_LOOK_DEPTH  # unread: the ray is what matters
+        middle = pose.back_project(np.array([(x0 + x1) / 2]), np.array([(y0 + y1) / 2]), np.array([depth]))[0]
+        return self._turn_to(self.rig.to_world(middle))
 
     def policy_map(self, size: tuple[int, int], min_pixels: float = 30.0) -> np.ndarray:
         """The search policy's observation in a fresh view, drawn as the environment it trained in draws it: the
