@@ -114,9 +114,9 @@ def _seen(box, p: float, depth: float = 1.5):
     return types.SimpleNamespace(V={Atom("found", ("robot", "spanner")): p}, perception=Perception({"spanner": spanner}, pose, (320, 240)))
 
 
-def _searching(reads):
+def _searching(reads, whole_looks: bool = True):
     rig = _Head()
-    checks = VisionChecks(rig, stream=None)
+    checks = VisionChecks(rig, stream=None, whole_looks=whole_looks)
     views = iter(reads)
     checks._read_view = lambda atoms: next(views)
     return rig, checks
@@ -132,3 +132,8 @@ def test_a_find_inside_the_frame_is_taken_as_it_is():
     rig, checks = _searching([_seen((100.0, 98.0, 140.0, 125.0), 0.58)])
     assert checks.target_probability("spanner") == 0.58
     assert rig.moves == []
+
+
+def test_a_world_that_does_not_look_at_whole_takes_the_find_as_it_is():
+    rig, checks = _searching([_seen((0.0, 98.0, 40.0, 125.0), 0.58)], whole_looks=False)
+    assert checks.target_probability("spanner") == 0.58 and rig.moves == []

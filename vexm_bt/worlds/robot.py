@@ -111,7 +111,11 @@ class RobotWorld(World):
 
             hand = HandRecord(rig.devices.arm, rig.localizer)  # where the fingers closed and opened, for the checks
             devices = dataclasses.replace(rig.devices, arm=hand)
-            self.vision = VisionChecks(RobotCheckRig(rig, hand, lambda name: self.poses.look_point(name)), stream)
+            # no whole looks at a search's find cut by the border here: with them the robot world on the lab lost
+            # 4 of 49 put-aways and a bring (9819: the hammer found, the put-away failed; 9818: ten hand-overs missed
+            # the person's hand found so), where the sim world and the lab searches gained (docs/search.md); not analysed
+            self.vision = VisionChecks(RobotCheckRig(rig, hand, lambda name: self.poses.look_point(name)), stream,
+                                       whole_looks=False)
             self.perception = SeenPerception(self.vision)
         else:
             if rig.truth is None:

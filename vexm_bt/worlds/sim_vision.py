@@ -125,7 +125,7 @@ class VisionChecks:
     """The stream over a robot's camera: ``rig`` is a check rig (vexm_bt/worlds/check_rig.py), the simulated lab's
     or a robot's."""
 
-    def __init__(self, rig, stream: VisualStream, vet_stream: bool = True):
+    def __init__(self, rig, stream: VisualStream, vet_stream: bool = True, whole_looks: bool = True):
         self.rig = rig
         self.stream = stream
         self.last: Channel | None = None
@@ -152,6 +152,7 @@ class VisionChecks:
         self.told: set[Atom] = set()  # the Free atoms of the last check read in a view that saw their hand
         self.fixes: list = []  # the rig's relocalisations since the world last drained them (vexm_bt/robot/relocalize.py)
         self._base_at: tuple[float, float, float] | None = None  # the odometry when the buffer's frames were taken
+        self.whole_looks = whole_looks  # a search's find cut by the frame's border is looked at whole (_look_at_whole)
         if stream is not None and hasattr(rig, "own_hand"):  # the arm's joints say where the robot's own hand is (its kinematics)
             stream.own_hand = rig.own_hand
             stream.own_hand_empty = lambda: rig.arm_state().holds_nothing  # and its fingers whether it holds nothing
@@ -1057,7 +1058,8 @@ class VisionChecks:
         self._localize()
         self.last = self._read_view([atom])
         p = self.last.V.get(atom, 0.0)
-        if p >= EDGE_SURE and self._look_at_whole(self.last.perception.objects.get(target), self.last.perception):
+        if self.whole_looks and p >= EDGE_SURE and self._look_at_whole(self.last.perception.objects.get(target),
+                                                                       self.last.perception):
             self.last = self._read_view([atom])
             p = self.last.V.get(atom, 0.0)
         self._write_map(f"search-{target}")
