@@ -107,15 +107,17 @@ def test_train_search_calls_train_with_the_config(capsys, tmp_path, monkeypatch)
 
     calls = []
 
-    def fake_train(config, out_dir, progress=True, resume=True, log=None):
-        calls.append((config, Path(out_dir), progress, resume))
+    def fake_train(config, out_dir, progress=True, resume=True, log=None, init=None):
+        calls.append((config, Path(out_dir), progress, resume, init))
         return {"steps": config.total_steps, "wall_s": 0.0, "history": []}
 
     monkeypatch.setattr(train_module, "train", fake_train)
     code, _, err = run_main(capsys, "train", "search", "--out", str(tmp_path / "m"), "--seed", "7", "--set", "total_steps=1000",
-                            "--set", "show_floor=true", "--set", "starts=[\"fell\"]", "--no-test", "--no-resume")
+                            "--set", "show_floor=true", "--set", "starts=[\"fell\"]", "--no-test", "--no-resume",
+                            "--init", str(tmp_path / "start.pt"))
     assert code == EXIT_OK, err
-    (config, out, progress, resume), = calls
+    (config, out, progress, resume, init), = calls
+    assert init == str(tmp_path / "start.pt")  # a fine-tune starts from the weights it is given
     assert out == tmp_path / "m" and not resume and not progress  # not a terminal under pytest
     assert config.seed == 7 and config.total_steps == 1000 and config.show_floor is True and config.starts == ("fell",)
     assert "trained 1000 steps" in err

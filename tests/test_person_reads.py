@@ -202,3 +202,12 @@ def test_a_person_box_wider_than_anyone_is_no_person(width, depth, kept):
     checks = _checks()
     box = (160.0 - width / 2, 20.0, 160.0 + width / 2, 220.0)
     assert ("person" in checks.vet(_person(_camera(math.pi / 2), (depth, 0.0), box=box)).objects) is kept
+
+
+def test_a_wide_person_box_whose_centre_the_depth_mostly_misses_is_not_measured_by_it():
+    """Nearer than the sensor reads, the few points read at a box's centre are what lies behind (a person filling the
+    picture at 0.99, 1% of its centre read 3.2 m off): its width is not measured by them."""
+    checks = _checks()
+    box = (160.0 - 124.5, 20.0, 160.0 + 124.5, 220.0)
+    assert "person" in checks.vet(_person(_camera(math.pi / 2), (3.2, 0.99), box=box)).objects
+    assert "person" not in checks.vet(_person(_camera(math.pi / 2), (3.2, 0.1), box=box)).objects

@@ -111,10 +111,12 @@ EDGE_LOOK_DEPTH = 2.0  # m along the ray to a box's middle where the depth reads
 
 
 def _wider_than_a_person(perception) -> bool:
-    """Whether the person's box, at the depth read at its centre, is wider than anyone with their arm held out."""
+    """Whether the person's box, at the depth read at its centre, is wider than anyone with their arm held out. Not
+    where most of that centre has no depth (NO_DEPTH: nearer than the sensor reads, the few points read are what lies
+    behind): a person filling the picture at 0.99, 1% of its centre read 3.2 m off, is no box 2.8 m across."""
     person = perception.objects["person"]
-    depth = person.centre_depth[0]
-    return depth > 0 and (person.box[2] - person.box[0]) * depth / perception.pose.fx > PERSON_WIDEST
+    depth, holes = person.centre_depth
+    return depth > 0 and holes < NO_DEPTH and (person.box[2] - person.box[0]) * depth / perception.pose.fx > PERSON_WIDEST
 
 
 def _same_base(a: tuple[float, float, float], b: tuple[float, float, float]) -> bool:
