@@ -1079,10 +1079,8 @@ class VisionChecks:
         x0, y0, x1, y1 = obj.box
         if min(x0, y0, width - x1, height - y1) > EDGE_SLACK:
             return False
-        pose = perception.pose
         depth = obj.centre_depth[0] if obj.centre_depth[0] > 0 else EDGE_LOOK_DEPTH  # unread: the ray is what matters
-        middle = pose.back_project(np.array([(x0 + x1) / 2]), np.array([(y0 + y1) / 2]), np.array([depth]))[0]
-        return self._turn_to(self.rig.to_world(middle))
+        return self._turn_to(self.rig.to_world(_box_centre_at(perception.pose, obj.box, depth)))
 
     def policy_map(self, size: tuple[int, int], min_pixels: float = 30.0) -> np.ndarray:
         """The search policy's observation in a fresh view, drawn as the environment it trained in draws it: the
