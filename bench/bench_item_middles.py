@@ -75,7 +75,7 @@ def run(seeds: range, models_dir: str | None = None) -> dict:
     rows = {"points": [], "no bearing": [], "checks": []}
     unseen = 0
     for seed in seeds:
-        world = SimWorld(SimConfig(seed=seed, checks="vision", models_dir=models_dir))
+        world = SimWorld(SimConfig(seed=seed, checks="vision", search="scan", models_dir=models_dir))  # no search runs
         lab, checks = world.lab, world.vision
         scene, body = lab.scene, lab.scene.robot
         rng = np.random.default_rng(seed)

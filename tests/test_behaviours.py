@@ -98,7 +98,7 @@ class DoubleWorld(World):
     def sense(self, atoms):
         return [self.sensed.get(a, 1.0 if a in self.atoms else 0.0) for a in atoms]
 
-    def search(self, target, budget):
+    def search(self, target, budget, refocus=False):
         return RevealSearch(self, target, budget, self.search_polls)
 
     def perceive_about(self, names):
@@ -512,3 +512,29 @@ def test_a_repair_looks_at_what_the_belief_puts_on_the_objects_involved(session)
     repair.tick_once()
     assert "spraybottle" in asked[0]
     assert on_shelf in rt.belief and on_floor not in rt.belief
+
+
+def test_a_search_to_look_again_for_a_pre_check_keeps_the_robot_where_the_step_needs_it(session):
+    """A refocus (World.search) only where none of the pre-check's failed literals is where the robot stands: a base
+    that drove off to see the hammer better left the table, the approach back saw it as weakly, and so on."""
+    from types import SimpleNamespace
+
+    class Recording(DoubleWorld):
+        def search(self, target, budget, refocus=False):
+            self.refocus = refocus
+            return super().search(target, budget)
+
+    world = Recording(session)
+    rt = runtime_for(session, world)
+    owner = StandaloneOwner("grasp")
+    for failing, refocus in ((["(found robot spraybottle)", "(on spraybottle table)"], True),
+                             (["(found robot spraybottle)", "(closeto robot table)"], False),
+                             (["(infront robot table)"], False)):
+        search = Search("search spraybottle", owner, "spraybottle", pre=SimpleNamespace(failing=tuple(map(parse_literal, failing))))
+        search.setup(runtime=rt)
+        search.initialise()
+        assert world.refocus is refocus, failing
+    search = Search("search spraybottle", owner, "spraybottle")  # after an action or a post-check: free to move
+    search.setup(runtime=rt)
+    search.initialise()
+    assert world.refocus is False

@@ -260,3 +260,47 @@ def test_the_item_let_go_in_the_toolbox_is_there_by_the_depth_though_the_detecto
             assert let_go_inside(lambda camera, pose: {}) == 0.0  # nothing lies there
     finally:
         arm.opened_at = saved
+
+
+class _OneFrameStream:
+    """A stream of one frame (the rig's own) whose networks read ``values`` for every atom asked about."""
+
+    buffer = 1
+
+    def __init__(self, perception, values):
+        self.frames, self.pose, self._perception, self._values = [], None, perception, values
+        self.relations = SimpleNamespace(probabilities=lambda atoms, _: {a: self._values.get(a, 0.5) for a in atoms})
+
+    def reset(self):
+        self.frames, self.pose = [], None
+
+    def push(self, rgb, depth, pose):
+        self.frames, self.pose = [(rgb, None, depth)], pose
+
+    def perceive(self):
+        return self._perception
+
+
+@pytest.mark.parametrize("facing", [True, False])
+def test_a_repair_keeps_the_belief_of_a_lid_the_depth_did_not_read(world, facing):
+    """The networks read the open toolbox's lid shut (0.2): facing it, the depth says open; turned away, the repair
+    says nothing of it (a repair after a search that backed off believed the opened toolbox shut: put-away 9802)."""
+    lab = world.lab
+    clear = Atom("clear", ("toolbox",))
+    was = lab.scene.opening("toolbox")
+    try:
+        lab.scene.set_opening("toolbox", 1.0)
+        _stand_and_look(lab, "toolbox")
+        if not facing:
+            lab.scene.robot.set_head(lab.rig.head.limits.pan_max, 0.0)
+        camera = VisionChecks(SimCheckRig(lab), stream=None)._pose()
+        seen = Perception({"toolbox": _object("toolbox", (0.0, 0.0, 320.0, 240.0), np.zeros((0, 3)), (1.0, 0.0))},
+                          camera, (320, 240))
+        checks = VisionChecks(SimCheckRig(lab), stream=_OneFrameStream(seen, {clear: 0.2}))
+        out = checks.perceive_about(["toolbox"])
+    finally:
+        lab.scene.set_opening("toolbox", was)
+    if facing:
+        assert out[clear] > 0.8
+    else:
+        assert clear not in out and Atom("found", ("robot", "toolbox")) in out

@@ -42,6 +42,16 @@ def test_load_and_act(saved):
     assert a1 == a2
 
 
+def test_an_agent_told_which_actions_it_may_take_takes_only_those(saved):
+    agent = SearchAgent.load(saved, seed=3)
+    taken = {agent.act(_observation(k), None, allowed=(0, 2))[0] for k in range(60)}
+    assert taken == {0, 2}  # both drawn, nothing else
+    free = {agent.act(_observation(k), None)[0] for k in range(60)}
+    assert len(free) > 2
+    greedy = SearchAgent.load(saved, greedy=True)
+    assert greedy.act(_observation(), None, allowed=(5,))[0] == 5
+
+
 def test_missing_weights_name_the_file_and_the_rebuild_command(tmp_path):
     with pytest.raises(ModelFileError) as err:
         SearchAgent.load(tmp_path / "nothing.pt")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vexm_bt.search.env import recall_at
-from vexm_bt.search.recall import fit, main, table
+from vexm_bt.search.recall import fit, floor, main, table
 
 
 def test_the_fit_finds_the_curve_the_hits_were_drawn_from():
@@ -28,3 +28,10 @@ def test_a_folder_without_annotations_is_one_line_and_exit_2(tmp_path, capsys):
     assert main(["--data", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "annotations.json" in err[0] and "vexm sim dataset" in err[0]
+
+
+def test_the_floor_is_the_smallest_thing_recalled():
+    rows = [("cup", 20, False), ("spanner", 48, False), ("cup", 61, True), ("cup", 55, False), ("hammer", 300, True)]
+    assert floor(rows) == 61
+    with pytest.raises(ValueError, match="no recalled item"):
+        floor([("cup", 100, False)])

@@ -65,13 +65,14 @@ class Scripted:
     def __init__(self, names):
         self.config = SearchAgent.load(DEFAULT_PATH).config
         self.actions = [ACTIONS.index(n) for n in names]
-        self.seen = []
+        self.seen, self.allowed = [], []
 
     def initial_state(self):
         return "state"
 
-    def act(self, obs, state=None, info=None):
+    def act(self, obs, state=None, info=None, allowed=None):
         self.seen.append(obs)
+        self.allowed.append(allowed)
         return self.actions[len(self.seen) - 1], state
 
 
@@ -158,11 +159,12 @@ def test_scan_is_named_and_the_search_is_chosen_by_name():
         assert isinstance(handle, ScanSearch) and handle.policy == "scan" and world.search_policy == "scan"
     finally:
         world.close()
-    world = SimWorld(SimConfig(seed=2, checks="oracle"), init_of("bring-cup-table"))  # the scan by default: the policy is asked for by name
+    world = SimWorld(SimConfig(seed=2, checks="oracle"), init_of("bring-cup-table"))  # with oracle looks the scan by default
     try:
         assert world.search_policy == "scan" and isinstance(world.search("cup", 5), ScanSearch)
     finally:
         world.close()
+    assert isinstance(SimWorld._search_agent(None, None, 0, "vision"), SearchAgent)  # with vision the policy
     world = SimWorld(SimConfig(seed=2, search="policy", checks="oracle"), init_of("bring-cup-table"))
     try:
         assert world.search_policy == "a3c-lstm" and isinstance(world.search("cup", 5), PolicySearch)
@@ -204,3 +206,23 @@ def test_without_the_default_model_the_scan_still_runs_and_the_policy_asked_for_
     with pytest.raises(ModelFileError, match="search_policy.pt"):  # asked for by name, it is an error
         SimWorld(SimConfig(seed=0, search="policy", checks="oracle"))
 
+
+
+def test_a_refocus_moves_the_head_first_for_a_sweeps_worth_of_steps():
+    """World.search(refocus=True): the policy chooses among the head's actions for as many steps as the scan sweeps
+    the head before it turns; then as it likes."""
+    from vexm_bt.robot.search import SWEEP
+    from vexm_bt.worlds.sim_policy import HEAD_ACTIONS
+
+    world = SimWorld(SimConfig(seed=0, search="policy", checks="oracle"), init_of("putaway-spanner-table") + [Atom("inside", ("screwdriver", "toolbox"))])
+    try:
+        assert {ACTIONS[k] for k in HEAD_ACTIONS} == {"look-left", "look-right", "look-up", "look-down"}
+        for refocus, head_steps in ((True, len(SWEEP)), (False, 0)):
+            agent = Scripted(["look-left", "look-right"] * 8)
+            world.agent = agent
+            search = world.search("screwdriver", 16, refocus=refocus)  # in the shut box: never found
+            while not search.status.done:
+                search.poll()
+            assert agent.allowed == [HEAD_ACTIONS] * head_steps + [None] * (16 - head_steps)
+    finally:
+        world.close()

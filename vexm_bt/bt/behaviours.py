@@ -58,6 +58,7 @@ class Check(RuntimeBehaviour):
         self._expected = [lit.positive for lit in literals]
         self._texts = [str(lit) for lit in literals]
         self._monitor_phase = "post" if phase == "goal" else phase
+        self.failing: tuple[Literal, ...] = ()  # the literals read below the threshold at the last answer
 
     _look: GoalHandle | None = None
 
@@ -88,6 +89,7 @@ class Check(RuntimeBehaviour):
         ]
         if self.internal:
             failing += [(lit, 0.0) for lit in self.internal if (lit.atom in rt.belief) != lit.positive]
+        self.failing = tuple(lit for lit, _ in failing)
         ok = not failing and not search
         event = {
             "plan": self.owner.plan_id,
@@ -170,18 +172,27 @@ class Execute(RuntimeBehaviour):
             self.handle = None
 
 
+PLACE_PREDICATES = ("closeto", "infront")  # the lab language's relations of where the robot stands to a thing
+
+
 class Search(RuntimeBehaviour):
     """Visual search for an object: one search step per tick, within a budget."""
 
-    def __init__(self, name: str, owner: PlanNode, target: str):
+    def __init__(self, name: str, owner: PlanNode, target: str, pre: Check | None = None):
         super().__init__(name)
         self.owner, self.target = owner, target
+        self.pre = pre  # the pre-check this search looks again for (a refocus, see World.search), or None
         self.handle = None
+
+    def _refocus(self) -> bool:
+        # where the robot stands as the step needs (none of its place literals failed), the search keeps it there
+        return self.pre is not None and not any(
+            lit.atom.predicate in PLACE_PREDICATES and lit.atom.args[:1] == ("robot",) for lit in self.pre.failing)
 
     def initialise(self) -> None:
         rt = self.runtime
         rt.stats["searches"] += 1
-        self.handle = rt.world.search(self.target, rt.budgets.search_steps)
+        self.handle = rt.world.search(self.target, rt.budgets.search_steps, refocus=self._refocus())
         rt.log.event(
             "search_start",
             plan=self.owner.plan_id,

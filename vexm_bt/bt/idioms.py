@@ -25,16 +25,17 @@ Selector = py_trees.composites.Selector
 def monitored_action(owner: PlanNode, index: int, step: Step) -> py_trees.behaviour.Behaviour:
     """Pre-check (search and look again), execute, post-check (search, repair, retry)."""
     target = step.primal
+    first_look = Check(f"pre {_atoms(step.pre)}", owner, index, "pre", step.pre, step.internal_pre)
     pre = Selector(
         "H holds",
         memory=True,
         children=[
-            Check(f"pre {_atoms(step.pre)}", owner, index, "pre", step.pre, step.internal_pre),
+            first_look,
             Sequence(
                 "look again",
                 memory=True,
                 children=[
-                    Search(f"search {target}", owner, target),
+                    Search(f"search {target}", owner, target, pre=first_look),
                     Check(f"pre {_atoms(step.pre)}", owner, index, "pre", step.pre, step.internal_pre),
                 ],
             ),

@@ -15,7 +15,7 @@ import matplotlib
 matplotlib.use("Agg")  # before pyplot: headless, deterministic
 import matplotlib.pyplot as plt  # noqa: E402
 
-from vexm_bt.report.stats import Table  # noqa: E402
+from vexm_bt.report.table import Table  # noqa: E402
 
 FIGURES = ("failure_histogram", "recovery_histogram", "task_success", "task_time", "check_time")
 

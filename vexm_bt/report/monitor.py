@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from vexm_bt.report.stats import Table
+from vexm_bt.report.table import Table
 
 
 def _of(a: int, b: int) -> str:

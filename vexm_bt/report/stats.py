@@ -11,7 +11,6 @@ action type, recovered / failed. A false alarm is a failed check that no injecte
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import statistics
 from collections import defaultdict
@@ -22,17 +21,11 @@ from vexm_bt.errors import VexmError
 from vexm_bt.eventlog import load_numbered
 from vexm_bt.experiment.results import RESULTS, aggregate, read_results
 from vexm_bt.fault_tally import score_faults
+from vexm_bt.report.paper import side_by_side
 from vexm_bt.report.quality import score_run, summarise
+from vexm_bt.report.table import Table
 
 RELATIONS = "relations.json"
-
-
-@dataclasses.dataclass
-class Table:
-    key: str
-    title: str
-    columns: list[str]
-    rows: list[dict[str, Any]]
 
 
 def action_type(step: str) -> str:
@@ -129,7 +122,8 @@ def compute(folder: Path) -> tuple[dict[str, Any], list[Table], dict[str, Any]]:
     tables.append(_check_time(checks))
     executions = [a for r in records for a in attempts(events[r["episode"]])]
     detections = [d for r in records for d in score_faults(events[r["episode"]]).detections]
-    tables += [_failures(executions), _recovery(executions), _faults(records), _false_alarms(detections)]
+    failures, recovery = _failures(executions), _recovery(executions)
+    tables += [failures, recovery, side_by_side(failures, recovery), _faults(records), _false_alarms(detections)]
     relations = _relations(folder)
     if relations is not None:
         tables.append(relations)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 
 import torch
@@ -69,9 +70,15 @@ class SearchAgent:
         return self.model.initial_state()
 
     @torch.no_grad()
-    def act(self, observation: dict, state: State | None = None, info: dict | None = None) -> tuple[int, State]:
-        """The next egocentric action (an index into ``vexm_bt.search.env.ACTIONS``) and the new state."""
+    def act(self, observation: dict, state: State | None = None, info: dict | None = None,
+            allowed: Sequence[int] | None = None) -> tuple[int, State]:
+        """The next egocentric action (an index into ``vexm_bt.search.env.ACTIONS``) and the new state; ``allowed``:
+        the actions it may choose from (the policy's distribution renormalised over them)."""
         logits, _, state = self.model(*observation_tensors(observation), state if state is not None else self.initial_state())
+        if allowed is not None:
+            mask = torch.full_like(logits, float("-inf"))
+            mask[:, list(allowed)] = 0.0
+            logits = logits + mask
         if self.greedy:
             return int(logits.argmax(dim=1).item()), state
         probs = torch.softmax(logits / self.temperature, dim=1)

@@ -4,7 +4,9 @@ The search environment's old rule counted a thing seen from ``min_pixels`` (30) 
 random one time in ten; the lab's objects detector sees no item below 50 pixels and half of them at about 120.
 This fits the curve the environment's ``recall_pixels`` and ``recall_slope`` describe, from the detector's hits on
 a dataset of ``vexm sim dataset`` (an item or the person counts as recalled where a box of its class with p >= 0.5
-covers it at IoU >= 0.5):
+covers it at IoU >= 0.5), and the environment's ``min_pixels``: the fewest visible pixels of any item recalled, below
+which none counts. A logistic curve alone gives a spanner of 40 px one chance in six per view, and a policy trained
+on it finds from afar what the lab's detector never sees there (the curve is fitted on the items above the floor):
 
     python -m vexm_bt.search.recall --data DIR [--models DIR] [--json]
 """
@@ -76,6 +78,14 @@ def fit(rows: Sequence[tuple[str, int, bool]]) -> tuple[float, float]:
     return math.exp(-a / b), 1.0 / b
 
 
+def floor(rows: Sequence[tuple[str, int, bool]]) -> int:
+    """The fewest visible pixels of any recalled thing in ``rows``: below it the stream recalled none."""
+    hits = [r[1] for r in rows if r[2]]
+    if not hits:
+        raise ValueError("the data has no recalled item: no floor to measure")
+    return min(hits)
+
+
 def table(rows: Sequence[tuple[str, int, bool]]) -> list[dict]:
     out = []
     for lo, hi in zip(BINS[:-1], BINS[1:]):
@@ -96,13 +106,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     rows = measure(args.data, args.models)
     items = [r for r in rows if r[0] != "person"]
-    half, slope = fit(items)
-    result = {"recall_pixels": round(half, 1), "recall_slope": round(slope, 3), "items": table(items),
+    least = floor(items)
+    half, slope = fit([r for r in items if r[1] >= least])
+    result = {"min_pixels": least, "recall_pixels": round(half, 1), "recall_slope": round(slope, 3), "items": table(items),
               "person": table([r for r in rows if r[0] == "person"]), "data": str(args.data), "annotations": len(rows)}
     if args.json:
         print(json.dumps(result))
     else:
-        print(f"items: recall 0.5 at {half:.0f} px, slope {slope:.2f} (ln px); {len(items)} annotations of {args.data}")
+        print(f"items: none recalled below {least} px; above it recall 0.5 at {half:.0f} px, slope {slope:.2f} (ln px); "
+              f"{len(items)} annotations of {args.data}")
         for part in ("items", "person"):
             for row in result[part]:
                 print(f"  {part:6s} {row['pixels'][0]:>5d}-{row['pixels'][1]:<10d} n {row['n']:4d} recall {row['recall']:.2f}")

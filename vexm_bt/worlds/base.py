@@ -17,6 +17,10 @@ from vexm_bt.drivers.goals import GoalHandle
 from vexm_bt.planning.steps import Step
 from vexm_bt.records import FaultRecord, SearchHandle
 
+# the sim world's search when none is named, by who answers the checks: where each wins in the lab's tasks
+# (docs/search.md, "A policy that walks up to what it cannot see")
+SIM_SEARCH_BY_CHECKS = {"vision": "policy", "oracle": "scan"}
+
 
 class World(abc.ABC):
     """What the tree's leaves call. Subclasses: symbolic, sim, robot (vexm_bt.worlds.robot)."""
@@ -45,8 +49,11 @@ class World(abc.ABC):
         return None
 
     @abc.abstractmethod
-    def search(self, target: str, budget: int) -> SearchHandle:
-        """Start looking for ``target``; poll the handle once per tick."""
+    def search(self, target: str, budget: int, refocus: bool = False) -> SearchHandle:
+        """Start looking for ``target``; poll the handle once per tick. ``refocus``: the search is for a step's
+        pre-condition, from where the step acts: a world that can, looks with the head first there (a base that
+        drove off at once to see the item better left the place the step needs, and the step's approach brought it
+        back to the same view: a loop)."""
 
     # Whether perceive_about reports every atom about the objects that holds (ground truth, the symbolic world):
     # then an atom it leaves out is false. A camera reports only what is in view, with probabilities; an atom

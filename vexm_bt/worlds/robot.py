@@ -173,8 +173,8 @@ class RobotWorld(World):
             self.faults += [dataclasses.replace(r, step=self._step or r.step) for r in self.fault_feed.take()]
         return super().drain_faults()
 
-    def search(self, target: str, budget: int) -> SearchHandle:
-        # an item may lie anywhere: the scan tours the map's surfaces; the person and the landmarks it only turns for
+    def search(self, target: str, budget: int, refocus: bool = False) -> SearchHandle:
+        # refocus is not read: the robot's scan tours places, measured so (docs/robot.md); an item may lie anywhere: the scan tours the map's surfaces; the person and the landmarks it only turns for
         self._note_slip()
         if target == "floor" and self.robot.memory.floor_item is not None:
             # the floor is in every view: a search for it after an approach there failed seeks what the approach went

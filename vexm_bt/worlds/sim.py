@@ -14,6 +14,7 @@ from vexm_bt.drivers.goals import GoalHandle
 from vexm_bt.errors import VexmError
 from vexm_bt.planning.steps import Step
 from vexm_bt.records import SearchHandle
+from vexm_bt.robot.search import SWEEP
 from vexm_bt.sim.actions import start_action
 from vexm_bt.sim.drivers import SimRig
 from vexm_bt.sim.faults import FaultInjector
@@ -21,7 +22,7 @@ from vexm_bt.sim.lab import Lab
 from vexm_bt.sim.render import CameraModel
 from vexm_bt.sim.scene import build_scene
 from vexm_bt.sim.truth import Truth
-from vexm_bt.worlds.base import World
+from vexm_bt.worlds.base import SIM_SEARCH_BY_CHECKS, World
 from vexm_bt.worlds.sim_scan import ScanSearch
 
 CHECKS = ("vision", "oracle")  # the visual stream on rendered frames, the simulator's ground truth
@@ -38,7 +39,8 @@ class SimConfig:
     Faults follow ``faults`` (see :mod:`vexm_bt.sim.faults`), drawn from ``fault_seed``
     (the scene's seed when not given). ``search="policy"`` searches with the learned policy
     (``policy_path``, or ``models/search_policy.pt``), ``"scan"`` with the scripted sweep; left
-    None it is the policy where ``policy_path`` is given, else the scan.
+    None it is the policy where ``policy_path`` is given, else the one that wins under ``checks``
+    (``SIM_SEARCH_BY_CHECKS``: the policy with vision checks, the scan with oracle ones).
     """
 
     seed: int = 0
@@ -75,7 +77,7 @@ class SimWorld(World):
         if buffer < 1:
             raise VexmError(f"the frame buffer needs at least one frame, got {buffer}", fix="e.g. --buffer 3")
         self.config = config
-        self.agent = self._search_agent(config.search, config.policy_path, seed)  # before building: a bad model file costs no scene
+        self.agent = self._search_agent(config.search, config.policy_path, seed, checks)  # before building: a bad model file costs no scene
         vision = None
         if checks == "vision":
             from vexm_bt.vision.stream import VisualStream
@@ -102,13 +104,13 @@ class SimWorld(World):
         self.look_observers: list[Callable[[Sequence[Atom]], None]] = []
 
     @staticmethod
-    def _search_agent(search: str | None, policy_path, seed: int):
+    def _search_agent(search: str | None, policy_path, seed: int, checks: str = "vision"):
         if search not in (None, *SEARCHES):
             raise VexmError(f"unknown search '{search}' for the sim world", fix=f"use one of {', '.join(SEARCHES)}")
         if search is None:
-            # the scan is the default: in the pybullet lab the learned policy does not beat it yet
-            # (it was trained on the layout-box environment; see the README's visual search section)
-            search = "policy" if policy_path is not None else "scan"
+            # the policy under vision, where it wins whole tasks and fault-started searches; the scan with oracle
+            # looks, where it still wins whole tasks (docs/search.md)
+            search = "policy" if policy_path is not None else SIM_SEARCH_BY_CHECKS[checks]
         if search == "scan":
             if policy_path is not None:
                 raise VexmError("a policy file applies to the learned search only", fix="drop it, or search with 'policy'")
@@ -134,13 +136,15 @@ class SimWorld(World):
             self.vision.new_state(step.args)
         return start_action(self.lab, step.name, step.action, step.args, fault)
 
-    def search(self, target: str, budget: int) -> SearchHandle:
+    def search(self, target: str, budget: int, refocus: bool = False) -> SearchHandle:
         seen = self.vision.target_probability if self.vision is not None else None
         if self.agent is not None:
             from vexm_bt.worlds.sim_policy import PolicySearch
 
             maps = self.vision.policy_map if self.vision is not None else None
-            return PolicySearch(self.lab, target, budget, self.perceive_about, self.agent, seen, map_source=maps)
+            # a refocus looks with the head first for as many steps as the scan's sweep, which always does
+            return PolicySearch(self.lab, target, budget, self.perceive_about, self.agent, seen, map_source=maps,
+                                head_first=len(SWEEP) if refocus else 0)
         return ScanSearch(self.lab, target, budget, self.perceive_about, seen)
 
     # ------------------------------------------------------------ looking

@@ -33,6 +33,7 @@ REFERENCE_PIXELS = 320 * 240  # the image the config's min_pixels is counted in
 MAX_SLICES = 8  # driver polls one action may take within a poll: a 45-degree turn takes 2, a 0.4 m move 2
 PERSON_PARTS = ("person", "hand", "lefthand")  # one thing in the environment's scene: the person's boxes include the hands
 MOVE_FRACTIONS = (1.0, 0.5, 0.25)  # as SearchEnv: drive as far as the bumpers allow
+HEAD_ACTIONS = tuple(k for k, name in enumerate(ACTIONS) if name.startswith("look"))
 
 _MODELS: dict[tuple, tuple] = {}  # (path, mtime, size) -> (network, config): a world per seed need not re-read the file
 
@@ -173,9 +174,10 @@ class PolicySearch(SimSearch):
 
     def __init__(self, lab, target: str, budget: int, perceive: Callable[[list[str]], dict[Atom, float]], agent: SearchAgent,
                  seen: Callable[[str], float] | None = None, motion: Motion | None = None,
-                 map_source: Callable[[tuple[int, int]], np.ndarray] | None = None):
+                 map_source: Callable[[tuple[int, int]], np.ndarray] | None = None, head_first: int = 0):
         super().__init__(lab, target, budget, perceive, seen)
         self.agent = agent
+        self.head_first = head_first  # steps in which the policy chooses among the head's actions alone (a refocus)
         self.map_source = map_source
         self.motion = motion or Motion()
         self.state = agent.initial_state()
@@ -192,7 +194,8 @@ class PolicySearch(SimSearch):
 
     def _choose(self) -> int:
         obs = observation(self.lab, self.agent.config, self.target_cls, self.prev_action, self.map_source)
-        action, self.state = self.agent.act(obs, self.state)
+        allowed = HEAD_ACTIONS if self.steps < self.head_first else None
+        action, self.state = self.agent.act(obs, self.state, allowed=allowed)
         return action
 
     def _execute(self, name: str) -> None:

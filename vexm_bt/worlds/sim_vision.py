@@ -630,20 +630,24 @@ class VisionChecks:
             return None
         return self.stream.frames[-1][2], self.stream.pose
 
-    def _opening_values(self, atoms: Sequence[Atom], values: dict[Atom, float]) -> None:
+    def _opening_values(self, atoms: Sequence[Atom], values: dict[Atom, float]) -> set[Atom]:
         """Clear(c) of a lid or door in the map from the depth of the latest frame (vexm_bt/robot/opening_read.py),
-        where enough of its panel's two poses is in view; else what the relation network read."""
+        where enough of its panel's two poses is in view; else what the relation network read. Returns the atoms the
+        depth read."""
         latest = self._latest_depth()
         if latest is None:
-            return
+            return set()
         depth, camera = latest
         pose = self.rig.odometry()
+        read = set()
         for atom in atoms:
             if atom.predicate == "clear" and atom.args[0] in self.panels:
                 closed, opened, half = self.panels[atom.args[0]]
                 p = open_probability(opened, closed, half, depth, camera, pose, DEPTH_RANGE)
                 if p is not None:
                     values[atom] = p
+                    read.add(atom)
+        return read
 
     def _map_values(self, atoms: Sequence[Atom], perception, values: dict[Atom, float]) -> None:
         """Inside(item, container) and On(item, surface) where the map has the container's inside or the surface's
@@ -1141,7 +1145,13 @@ class VisionChecks:
         atoms = candidate_atoms(names, perception.objects)
         out = self.stream.relations.probabilities(atoms, perception)
         self._map_values(atoms, perception, out)
-        self._opening_values(atoms, out)
+        read = self._opening_values(atoms, out)
+        # a repair keeps what the belief knows of a mapped lid or door the depth did not read: the network's Clear of
+        # a toolbox seen from afar (0.2) told a repair after a search had backed off that the toolbox opened before
+        # was shut, and the plan put the item down to open it again, where no spot was free (put-away 9802, 9808,
+        # 9820 with the learned search, 2026-12-24)
+        for atom in [a for a in out if a.predicate == "clear" and a.args[0] in self.panels and a not in read]:
+            del out[atom]
         if NEAR_PERSON in out:
             out[NEAR_PERSON] = self._near_person(perception, out[NEAR_PERSON])
         # the floor is in the map, detected or not (a view of the floor by a door read the floor as the door): an item

@@ -147,7 +147,7 @@ class SymbolicWorld(World):
     def sense(self, atoms: Sequence[Atom]) -> list[float]:
         return [1.0 if a in self.atoms else 0.0 for a in atoms]
 
-    def search(self, target: str, budget: int) -> SearchHandle:
+    def search(self, target: str, budget: int, refocus: bool = False) -> SearchHandle:  # no head to keep to
         return _RevealSearch(self, target, budget, self.search_steps)
 
     def perceive_about(self, names: Sequence[str]) -> dict[Atom, float]:
