@@ -278,11 +278,3 @@ def test_ray_missing_is_one_line_with_the_fix(capsys, tmp_path, monkeypatch):
     err = one_line_error(capsys, "experiment", *ARGS, "--ray", "local", "--out", str(tmp_path / "o"))
     assert 'pip install -e ".[ray]"' in err
     assert not (tmp_path / "o").exists()
-
-
-def test_the_search_left_unnamed_is_the_one_that_wins_where_the_experiment_runs():
-    base = dict(task="putaway", episodes=3, seeds=(0, 3), faults={})
-    assert ExperimentConfig(**base).search == "policy"  # vision checks in the sim world
-    assert ExperimentConfig(**base, checks="oracle").search == "scan"
-    assert ExperimentConfig(**base, world="sim-robot").search == "scan"
-    assert ExperimentConfig(**base, search="scan").to_json()["search"] == "scan"  # named: kept, and written down

@@ -159,12 +159,11 @@ def test_scan_is_named_and_the_search_is_chosen_by_name():
         assert isinstance(handle, ScanSearch) and handle.policy == "scan" and world.search_policy == "scan"
     finally:
         world.close()
-    world = SimWorld(SimConfig(seed=2, checks="oracle"), init_of("bring-cup-table"))  # with oracle looks the scan by default
+    world = SimWorld(SimConfig(seed=2, checks="oracle"), init_of("bring-cup-table"))  # the scan by default: the policy is asked for by name
     try:
         assert world.search_policy == "scan" and isinstance(world.search("cup", 5), ScanSearch)
     finally:
         world.close()
-    assert isinstance(SimWorld._search_agent(None, None, 0, "vision"), SearchAgent)  # with vision the policy
     world = SimWorld(SimConfig(seed=2, search="policy", checks="oracle"), init_of("bring-cup-table"))
     try:
         assert world.search_policy == "a3c-lstm" and isinstance(world.search("cup", 5), PolicySearch)

@@ -25,8 +25,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--workers", type=integer("--workers", 1, 256, 2), default=1, metavar="K", help="episodes in K worker processes")
     p.add_argument("--ray", default=None, metavar="ADDRESS", help="spread episodes over a Ray cluster (extra 'ray'; 'local' starts one)")
     p.add_argument("--checks", default="vision", choices=["vision", "oracle"], help="who answers the checks (as vexm run)")
-    p.add_argument("--search", default=None, choices=["scan", "policy"],
-                   help="the visual search (as vexm run; the default: the policy with vision checks, the scan with oracle ones or --world sim-robot)")
+    p.add_argument("--search", default="scan", choices=["scan", "policy"], help="the visual search (as vexm run)")
     p.add_argument("--world", default="sim", choices=["sim", "sim-robot"],
                    help="sim-robot: the robot world's skills over the lab's devices in-process (as vexm run)")
     p.add_argument("--json", action="store_true", help="print the totals as one JSON object on the last line")

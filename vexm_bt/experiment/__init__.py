@@ -26,7 +26,6 @@ from vexm_bt.errors import VexmError
 from vexm_bt.experiment.episode import TREES
 from vexm_bt.experiment.faults import armed_kinds, spec_text
 from vexm_bt.experiment.results import aggregate, append_result, read_results
-from vexm_bt.worlds.base import SIM_SEARCH_BY_CHECKS
 
 TASKS = tuple(TREES)  # each task's objects and sources are its tree's parameter choices (task_choices)
 CHECKS = ("vision", "oracle")
@@ -55,7 +54,7 @@ class ExperimentConfig:
     seeds: tuple[int, int]
     faults: dict[str, float]  # kind -> share of the episodes it hits (once each)
     checks: str = "vision"
-    search: str | None = None  # None: the world's own (the scan in the robot world; SIM_SEARCH_BY_CHECKS in the sim)
+    search: str = "scan"
     world: str = "sim"
 
     def __post_init__(self):
@@ -66,12 +65,10 @@ class ExperimentConfig:
         lo, hi = self.seeds
         if not 0 <= lo < hi:
             raise VexmError(f"--seeds {lo}:{hi}: expected A:B, integers with 0 <= A < B", fix="e.g. --seeds 0:50")
-        if self.checks not in CHECKS or self.search not in (None, *SEARCHES):
+        if self.checks not in CHECKS or self.search not in SEARCHES:
             raise VexmError(f"--checks {self.checks} / --search {self.search}", fix=f"use {'|'.join(CHECKS)} and {'|'.join(SEARCHES)}")
         if self.world not in WORLDS:
             raise VexmError(f"unknown world {self.world!r}", fix=f"use --world {' or '.join(WORLDS)}")
-        if self.search is None:  # resolved before the fingerprint: experiment.json names the search that ran
-            object.__setattr__(self, "search", "scan" if self.world == "sim-robot" else SIM_SEARCH_BY_CHECKS.get(self.checks))
         if self.world == "sim-robot" and self.search != "scan":
             raise VexmError("the robot world searches with the scan only", fix="drop --search policy, or use --world sim")
 

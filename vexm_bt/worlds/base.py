@@ -17,10 +17,6 @@ from vexm_bt.drivers.goals import GoalHandle
 from vexm_bt.planning.steps import Step
 from vexm_bt.records import FaultRecord, SearchHandle
 
-# the sim world's search when none is named, by who answers the checks: where each wins in the lab's tasks
-# (docs/search.md, "A policy that walks up to what it cannot see")
-SIM_SEARCH_BY_CHECKS = {"vision": "policy", "oracle": "scan"}
-
 
 class World(abc.ABC):
     """What the tree's leaves call. Subclasses: symbolic, sim, robot (vexm_bt.worlds.robot)."""

@@ -22,7 +22,7 @@ from vexm_bt.sim.lab import Lab
 from vexm_bt.sim.render import CameraModel
 from vexm_bt.sim.scene import build_scene
 from vexm_bt.sim.truth import Truth
-from vexm_bt.worlds.base import SIM_SEARCH_BY_CHECKS, World
+from vexm_bt.worlds.base import World
 from vexm_bt.worlds.sim_scan import ScanSearch
 
 CHECKS = ("vision", "oracle")  # the visual stream on rendered frames, the simulator's ground truth
@@ -39,8 +39,7 @@ class SimConfig:
     Faults follow ``faults`` (see :mod:`vexm_bt.sim.faults`), drawn from ``fault_seed``
     (the scene's seed when not given). ``search="policy"`` searches with the learned policy
     (``policy_path``, or ``models/search_policy.pt``), ``"scan"`` with the scripted sweep; left
-    None it is the policy where ``policy_path`` is given, else the one that wins under ``checks``
-    (``SIM_SEARCH_BY_CHECKS``: the policy with vision checks, the scan with oracle ones).
+    None it is the policy where ``policy_path`` is given, else the scan.
     """
 
     seed: int = 0
@@ -77,7 +76,7 @@ class SimWorld(World):
         if buffer < 1:
             raise VexmError(f"the frame buffer needs at least one frame, got {buffer}", fix="e.g. --buffer 3")
         self.config = config
-        self.agent = self._search_agent(config.search, config.policy_path, seed, checks)  # before building: a bad model file costs no scene
+        self.agent = self._search_agent(config.search, config.policy_path, seed)  # before building: a bad model file costs no scene
         vision = None
         if checks == "vision":
             from vexm_bt.vision.stream import VisualStream
@@ -104,13 +103,14 @@ class SimWorld(World):
         self.look_observers: list[Callable[[Sequence[Atom]], None]] = []
 
     @staticmethod
-    def _search_agent(search: str | None, policy_path, seed: int, checks: str = "vision"):
+    def _search_agent(search: str | None, policy_path, seed: int):
         if search not in (None, *SEARCHES):
             raise VexmError(f"unknown search '{search}' for the sim world", fix=f"use one of {', '.join(SEARCHES)}")
         if search is None:
-            # the policy under vision, where it wins whole tasks and fault-started searches; the scan with oracle
-            # looks, where it still wins whole tasks (docs/search.md)
-            search = "policy" if policy_path is not None else SIM_SEARCH_BY_CHECKS[checks]
+            # the scan is the default: the policy wins the lab's fault-started searches and, under vision, 98 of 100
+            # faulted tasks against 96, but loses two regression cases the scan passes (the Quickstart's cup, bring
+            # spray bottle seed 0: found from afar, no plan from what was seen); see docs/search.md
+            search = "policy" if policy_path is not None else "scan"
         if search == "scan":
             if policy_path is not None:
                 raise VexmError("a policy file applies to the learned search only", fix="drop it, or search with 'policy'")
