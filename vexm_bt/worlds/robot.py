@@ -174,7 +174,8 @@ class RobotWorld(World):
         return super().drain_faults()
 
     def search(self, target: str, budget: int, refocus: bool = False) -> SearchHandle:
-        # refocus is not read: the robot's scan tours places, measured so (docs/robot.md); an item may lie anywhere: the scan tours the map's surfaces; the person and the landmarks it only turns for
+        # refocus is not read: the robot's scan sweeps the head first anyway. An item may lie anywhere: the scan tours
+        # the map's surfaces; the person and the landmarks it only turns for
         self._note_slip()
         if target == "floor" and self.robot.memory.floor_item is not None:
             # the floor is in every view: a search for it after an approach there failed seeks what the approach went
