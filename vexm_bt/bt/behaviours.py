@@ -17,6 +17,7 @@ from vexm_bt.atoms import Literal
 from vexm_bt.drivers.goals import GoalHandle, GoalStatus, look_outcome
 from vexm_bt.errors import PlanningError
 from vexm_bt.monitor import condition_loss
+from vexm_bt.planning.vocabulary import PLACE_PREDICATES
 
 if TYPE_CHECKING:
     from vexm_bt.bt.plan_node import PlanNode
@@ -170,9 +171,6 @@ class Execute(RuntimeBehaviour):
             self.runtime.log.event("action_cancelled", plan=self.owner.plan_id, step=self.step.name)
         if new_status is Status.INVALID:
             self.handle = None
-
-
-PLACE_PREDICATES = ("closeto", "infront")  # the lab language's relations of where the robot stands to a thing
 
 
 class Search(RuntimeBehaviour):

@@ -18,6 +18,7 @@ from vexm_bt.planning.language import read_objects
 
 LAB_LANGUAGE = Path(__file__).resolve().parents[2] / "domains" / "pddl" / "lab" / "language.yaml"
 LANDMARK_TYPES = ("surface", "container", "fixture")  # the domain's landmark types that are things in the room
+PLACE_PREDICATES = ("closeto", "infront")  # the lab language's relations of where the robot stands to a thing
 
 
 @dataclasses.dataclass(frozen=True)

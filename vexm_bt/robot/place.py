@@ -20,6 +20,7 @@ import math
 from collections.abc import Mapping
 
 from vexm_bt.atoms import Atom
+from vexm_bt.planning.vocabulary import PLACE_PREDICATES
 from vexm_bt.robot.plane import Rect, wrap
 
 CLOSE = 0.85  # m, robot centre to a landmark's footprint: the standoff of an approach is 0.5-0.7
@@ -27,7 +28,6 @@ FACING = math.radians(30)  # the landmark's centre within this of the base's hea
 FACING_RANGE = 2.0  # m, and its footprint within this of the robot's centre
 HANDS_CLOSE = 0.25  # m, the robot's grasp point to the person's hand
 FLOOR_REACH = 1.0  # m: an item on the floor this near makes the floor "close" (sim/truth.py reads it from here)
-PLACE_PREDICATES = ("closeto", "infront")
 
 
 def answers(atom: Atom, footprints: Mapping[str, Rect]) -> bool:

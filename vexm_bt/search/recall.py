@@ -22,32 +22,24 @@ from pathlib import Path
 
 import numpy as np
 
-from vexm_bt.search.scene import ITEM_CLASSES
+from vexm_bt.search.env import MOVABLE_CLASSES  # the things the lab's search reads from pixels (the furniture is the map's)
 
-MOVABLE = (*ITEM_CLASSES, "person")  # the things the lab's search reads from pixels (the furniture is the map's)
 SURE = 0.5  # p of a detection that counts, as a search's "target seen"
 MATCH_IOU = 0.5
 BINS = (0, 50, 100, 200, 400, 800, 1600, 10**9)  # visible pixels, for the printed table
-
-
-def _iou(a, b) -> float:
-    x0, y0, x1, y1 = max(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), min(a[3], b[3])
-    inter = max(0.0, x1 - x0) * max(0.0, y1 - y0)
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
 
 
 def measure(data: Path, models: Path | None = None) -> list[tuple[str, int, bool]]:
     """(class, visible pixels, recalled) of every item and person annotated in ``data``."""
     import cv2
 
-    from vexm_bt.vision.detect import Detectors
+    from vexm_bt.vision.detect import Detectors, box_iou
 
     notes = json.loads((data / "annotations.json").read_text(encoding="utf-8"))
     detectors = Detectors(models)
     wanted: dict[int, list[dict]] = {}
     for note in notes["annotations"]:
-        if note["name"] in MOVABLE:
+        if note["name"] in MOVABLE_CLASSES:
             wanted.setdefault(note["image_id"], []).append(note)
     rows = []
     for image in notes["images"]:
@@ -57,7 +49,7 @@ def measure(data: Path, models: Path | None = None) -> list[tuple[str, int, bool
         for note in wanted[image["id"]]:
             x, y, w, h = note["bbox"]
             truth = (x, y, x + w, y + h)
-            hit = any(c == note["name"] and s >= SURE and _iou(truth, b) >= MATCH_IOU
+            hit = any(c == note["name"] and s >= SURE and box_iou(truth, b) >= MATCH_IOU
                       for c, s, b in zip(found.classes, found.scores, found.boxes))
             rows.append((note["name"], int(note["area"]), hit))
     return rows
