@@ -15,10 +15,10 @@ from tests.test_cli import assert_one_line_error, run_main  # noqa: E402
 from vexm_bt.atoms import Atom  # noqa: E402
 from vexm_bt.cli import EXIT_OK  # noqa: E402
 from vexm_bt.experiment import lab_search as lab_eval  # noqa: E402
+from vexm_bt.search.agent import load_agent  # noqa: E402
 from vexm_bt.search.camera import BoxSet, sees  # noqa: E402
 from vexm_bt.search.env import ACTIONS, Motion, SearchEnv, apply_action  # noqa: E402
 from vexm_bt.search.shortest import shortest_path  # noqa: E402
-from vexm_bt.worlds.sim_policy import load_agent  # noqa: E402
 
 M = Motion()
 _D = math.radians

@@ -164,9 +164,9 @@ def test_faults_drawn_at_the_devices_are_detected_and_recovered(kind, tree, obj,
     assert summary["faults_detected"] == summary["faults_recovered"] == summary["faults_injected"]
 
 
-def test_the_learned_search_is_refused_in_the_robot_world_with_one_line(capsys):
+def test_the_learned_search_with_oracle_checks_is_refused_in_the_robot_world_with_one_line(capsys):
     code = cli.main(["run", str(ROOT / "trees" / "bring_object.yaml"), "--param", "object=cup", "--world", "sim-robot",
-                     "--search", "policy"])
+                     "--search", "policy"])  # the robot world's checks default to oracle: the policy needs the stream's maps
     _, err = capsys.readouterr()
-    assert code == 2 and "not available in the robot world" in err and "--world sim" in err
+    assert code == 2 and "reads the visual stream" in err and "--checks vision" in err
     assert len(err.strip().splitlines()) == 1

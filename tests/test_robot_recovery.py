@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from tests.test_person_reads import MAP, _camera, _checks
-from tests.test_robot_skills import _EmptyHandArm, _grasp_aims, make, run, step
+from tests.test_robot_skills import CUP, _EmptyHandArm, _grasp_aims, make, run, step
 from tests.test_vision_units import cup_on_table_perception
 from vexm_bt.atoms import Atom
 from vexm_bt.drivers.base import ArmState
@@ -235,3 +235,36 @@ def test_a_search_for_an_item_handed_over_looks_back_from_the_hand_it_was_given_
     assert all(v.name != "back from the hand it was given to" for v in world.search("hammer", 30).visits)
     world.start(step("grasp", "robot", "robothand", "cup", "floor")).cancel()  # taken again: no longer given
     assert world.search("cup", 30).visits[0].name == "round where it fell"
+
+
+def test_with_oracle_checks_a_search_for_an_item_handed_over_looks_back_from_where_the_fingers_opened():
+    world, _ = make(pose=(0.2, -1.6, 0.0), atoms=FLOOR, poses={})
+    assert world.vision is None
+    world.start(step("hand-over", "robot", "robothand", "cup", "person", "hand")).cancel()
+    assert all(v.name != "back from the hand it was given to" for v in world.search("cup", 30).visits)  # never opened
+    world.start(step("hand-over", "robot", "robothand", "cup", "person", "hand")).cancel()
+    world.hand.set_hand(False)  # the fingers open at the person's hand; the person drops it
+    opened = world.hand.opened_at
+    visits = world.search("cup", 30).visits
+    assert visits[0].name == "back from the hand it was given to" and visits[0].points[0] == pytest.approx(tuple(opened))
+    assert visits[1].name == "round where it fell" and visits[1].points[0][:2] == pytest.approx(opened[:2])
+    world.start(step("grasp", "robot", "robothand", "cup", "floor")).cancel()  # taken again: no longer given
+    assert all(v.name != "back from the hand it was given to" for v in world.search("cup", 30).visits)
+
+
+def test_with_oracle_checks_a_search_for_an_item_that_slipped_as_the_grasp_lifted_it_looks_round_where_it_was_taken():
+    atoms = ["(on cup floor)", "(found robot cup)", *FLOOR]
+    world, _ = make(pose=(0.2, -1.6, 0.0), atoms=atoms, poses={"cup": (0.75, -1.6, 0.045)}, arm=_SlippingArm())
+    assert run(world.start(step("grasp", "robot", "robothand", "cup", "floor"))) is GoalStatus.SUCCEEDED
+    closed = world.hand.closed_at
+    assert closed is not None
+    world.rig.devices.arm.slipped = True  # it fell as the arm lifted it
+    visits = world.search("cup", 30).visits
+    assert visits[0].name == "round where it fell" and visits[0].points[0][:2] == pytest.approx(closed[:2])
+
+
+def test_a_grasp_that_holds_leaves_no_place_where_the_item_fell():
+    atoms = ["(on cup table)", "(found robot cup)", "(free robot robothand)", "(closeto robot table)"]
+    world, _ = make(pose=(-0.3, 0.15, math.pi / 2), atoms=atoms, poses={"cup": CUP}, arm=_SlippingArm())
+    assert run(world.start(step("grasp", "robot", "robothand", "cup", "table"))) is GoalStatus.SUCCEEDED
+    assert all(v.name != "round where it fell" for v in world.search("cup", 30).visits)

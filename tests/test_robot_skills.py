@@ -41,6 +41,16 @@ def step(action: str, *args: str) -> Step:
     return Step(action=action, args=tuple(args), kind=ActionKind.EGOCENTRIC, primal=args[-1], pre=(), post=())
 
 
+def _found(search, truth, atoms, polls: int = 20) -> GoalStatus:
+    """Poll a search with the truth saying ``atoms`` (each poll may take a new percept) until it ends, or ``polls``."""
+    truth.set(atoms)
+    for _ in range(polls):
+        if search.poll().done:
+            break
+        truth.set(atoms)
+    return search.status
+
+
 def run(handle, polls: int = 2000) -> GoalStatus:
     for _ in range(polls):
         status = handle.poll()
@@ -332,12 +342,7 @@ def test_search_turns_the_head_until_the_target_is_seen():
         truth.set([])
     assert s.status is GoalStatus.RUNNING and s.steps >= 1
     assert world.rig.devices.head.moves
-    truth.set(["(found robot cup)", "(on cup table)"])
-    for _ in range(20):
-        if s.poll().done:
-            break
-        truth.set(["(found robot cup)", "(on cup table)"])
-    assert s.status is GoalStatus.SUCCEEDED
+    assert _found(s, truth, ["(found robot cup)", "(on cup table)"]) is GoalStatus.SUCCEEDED
     assert s.perceived[Atom("on", ("cup", "table"))] == 1.0
 
 
@@ -357,12 +362,34 @@ def test_search_folds_an_arm_held_out_before_it_looks():
         truth.set([])
     assert world.robot.arm_stowed() and world.rig.devices.arm.commands[0][0] == "joints"
     assert world.rig.devices.head.moves == [] and s.steps == 0  # folded first; the fold is not a search step
-    truth.set(["(found robot cup)"])
-    for _ in range(20):
-        if s.poll().done:
+    assert _found(s, truth, ["(found robot cup)"]) is GoalStatus.SUCCEEDED
+
+class _StalledBase(FakeBase):
+    """Wheels that stall on every move (the base against the table)."""
+
+    def move_relative(self, forward: float, rotate: float):
+        from vexm_bt.drivers.goals import DoneGoal
+
+        self.moves.append((forward, rotate))
+        return DoneGoal("move_relative", "stalled")
+
+
+def test_a_search_step_whose_move_fails_looks_from_where_it_stopped_and_goes_on():
+    """A turn in place that stalled the wheels ended the whole search, and the run (served bring seed 3)."""
+    truth = StaticTruth([], {})
+    rig = RobotRig({"base": _StalledBase(*TABLE_STANCE), "arm": FakeArm(), "pan_tilt": FakePanTilt()}, load_map(MAP), truth)
+    rig.connect()
+    world = RobotWorld(rig)
+    world.robot.settle_s = world.robot.edge_dwell_s = 0.0
+    s = world.search("person", 30)
+    for _ in range(5000):
+        if s.poll().done or s.steps > 12:
             break
-        truth.set(["(found robot cup)"])
-    assert s.status is GoalStatus.SUCCEEDED
+        truth.set([])
+    assert s.status is GoalStatus.RUNNING and s.steps > 12  # past the turn, sweeping again
+    assert rig.devices.base.moves and any(m.startswith("turn-left") for m in s.moves_failed)
+    assert _found(s, truth, ["(found robot person)"], polls=50) is GoalStatus.SUCCEEDED
+
 
 def test_an_item_not_seen_where_the_base_stands_is_looked_for_on_the_maps_surfaces_nearest_first():
     """The hammer is on the shelf, not on the table the task's problem put it on: after the sweep at the table the
@@ -746,3 +773,33 @@ def test_raise_arm_goes_round_to_the_front_of_a_person_seen_from_behind_and_reac
     assert y < -1.2 - 0.5 and math.cos(yaw - math.pi / 2) > 0.9  # before them, facing them
     q = body.from_jaco(world.rig.devices.arm.joints)
     assert float(np.linalg.norm(np.array(_tcp(world, q)) - [1.26, -1.55, 1.1])) < 0.12
+
+
+def test_a_stance_whose_step_there_stalled_is_not_chosen_again():
+    """The served robot's grasp off the floor drove to the same stance ten times, the wheels stalling each time."""
+    from vexm_bt.robot.body import TOP_PITCHES
+    from vexm_bt.robot.skills import STALLED_NEAR
+
+    truth = StaticTruth([], {})
+    rig = RobotRig({"base": _StalledBase(0.2, -1.6, 0.0), "arm": FakeArm(), "pan_tilt": FakePanTilt()}, load_map(MAP), truth)
+    rig.connect()
+    robot = RobotWorld(rig).robot
+    item = np.array([1.3, -1.6, 0.03])
+    first = robot.pose_to_reach(item, TOP_PITCHES)
+    assert first is not None
+    assert run(robot.step_to(first)) is GoalStatus.FAILED
+    second = robot.pose_to_reach(item, TOP_PITCHES)
+    assert second is not None and math.dist(first[:2], second[:2]) >= STALLED_NEAR
+    assert robot.memory.stalled == [pytest.approx(first)]
+
+
+def test_a_step_that_failed_for_another_reason_leaves_its_stance_open():
+    from vexm_bt.robot.body import TOP_PITCHES
+
+    world, _ = make(pose=(0.2, -1.6, 0.0))
+    robot = world.robot
+    item = np.array([1.3, -1.6, 0.03])
+    first = robot.pose_to_reach(item, TOP_PITCHES)
+    goal = robot.step_to(first)
+    goal.cancel()  # preempted, not stalled
+    assert robot.pose_to_reach(item, TOP_PITCHES) == pytest.approx(first) and robot.memory.stalled == []

@@ -195,7 +195,9 @@ def test_a_corrupt_or_mismatched_model_file_is_one_line_naming_it_and_the_rebuil
 
 
 def test_without_the_default_model_the_scan_still_runs_and_the_policy_asked_for_is_an_error(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(policy_search, "DEFAULT_PATH", tmp_path / "search_policy.pt")
+    from vexm_bt.search import agent as search_agent
+
+    monkeypatch.setattr(search_agent, "DEFAULT_PATH", tmp_path / "search_policy.pt")
     world = SimWorld(SimConfig(seed=0, checks="oracle"), init_of("bring-cup-table"))
     try:
         assert world.search_policy == "scan" and world.search("cup", 3).policy == "scan"

@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--retries", type=integer("--retries", 0, 1000, RUN.retries), default=RUN.retries, help="repairs of one plan in a row before it gives up")
     p.add_argument("--search-steps", type=integer("--search-steps", 1, 10_000, RUN.search_steps), default=RUN.search_steps, help="steps one visual search may take")
     p.add_argument("--search", choices=["policy", "scan"], default=None,
-                   help="visual search in the sim world: the scripted scan (the default without --policy) or the learned policy")
+                   help="visual search: the scripted scan (the default without --policy) or the learned policy (on a robot: with --checks vision)")
     p.add_argument("--policy", default=None, metavar="PATH", help="weights of the learned search (default models/search_policy.pt)")
     p.add_argument("--planner", choices=["fast-downward", "pyperplan"])
     p.add_argument("--plan-timeout", type=PLAN_TIMEOUT, default=None, metavar="S", help="seconds for reading the PDDL, and for each plan (default 30)")

@@ -69,8 +69,8 @@ class ExperimentConfig:
             raise VexmError(f"--checks {self.checks} / --search {self.search}", fix=f"use {'|'.join(CHECKS)} and {'|'.join(SEARCHES)}")
         if self.world not in WORLDS:
             raise VexmError(f"unknown world {self.world!r}", fix=f"use --world {' or '.join(WORLDS)}")
-        if self.world == "sim-robot" and self.search != "scan":
-            raise VexmError("the robot world searches with the scan only", fix="drop --search policy, or use --world sim")
+        if self.world == "sim-robot" and self.search == "policy" and self.checks != "vision":
+            raise VexmError("the learned search in the robot world reads the visual stream", fix="check with vision, or search with the scan")
 
     def to_json(self) -> dict[str, Any]:
         out = {"version": VERSION, "task": self.task, "episodes": self.episodes, "seeds": f"{self.seeds[0]}:{self.seeds[1]}",

@@ -138,7 +138,40 @@ class FreshView(GoalHandle):
             self.fail(f"no new percept within {self.timeout} s")
 
 
-class RobotScan(SearchHandle):
+class RobotSearch(SearchHandle):
+    """A search over the robot's drivers: it folds an arm left held out first (after a grasp, a lift or a hand-over
+    the arm hides the floor in front of the base, where a slipped or dropped item lies; a later plan lowers a stowed
+    arm again at no cost), then looks before it moves (the target may be in view already). ``sight(target)`` is
+    one look, a goal; subclasses alternate looks and moves in ``_poll`` once :meth:`_folded` says the fold is done."""
+
+    def __init__(self, robot, target: str, budget: int, sight: Callable[[str], GoalHandle]):
+        super().__init__(target, budget)
+        self.robot, self.sight = robot, sight
+        self.moves_failed: list[str] = []  # the steps whose move failed (each then looked from where it stopped)
+        self.stowing: GoalHandle | None = robot.stow()()
+        self.current: GoalHandle | None = sight(target) if self.stowing is None else None
+        self.looking = True
+
+    def _folded(self) -> bool:
+        """Poll the fold of the arm; True once it is done and the first look has been polled since (the search's
+        own steps may go on), False while it folds, when it failed (the search failed) or its look just began."""
+        if self.stowing is None:
+            return True
+        status = self.stowing.poll()
+        if status is not GoalStatus.RUNNING:
+            if status is not GoalStatus.SUCCEEDED:
+                self.fail(f"search: stowing the arm: {self.stowing.reason}")
+            else:
+                self.stowing, self.current = None, self.sight(self.target)  # a view after the arm moved
+        return False
+
+    def _cancel(self) -> None:
+        for goal in (self.stowing, self.current):
+            if goal is not None:
+                goal.cancel()
+
+
+class RobotScan(RobotSearch):
     """The scan through the drivers; ``sight(target)`` is one look: a goal whose ``result`` is (p(target in view),
     what is perceived about it where it is seen), taken after the last move.
 
@@ -152,19 +185,12 @@ class RobotScan(SearchHandle):
 
     def __init__(self, robot, target: str, budget: int,
                  sight: Callable[[str], GoalHandle], visits: Sequence[Visit] = ()):
-        super().__init__(target, budget)
-        self.robot, self.sight = robot, sight
+        super().__init__(robot, target, budget, sight)
         self.visits = list(visits)
         self._looks: list[tuple[float, float, float]] = []  # the surfaces left to look at where the tour is
         self._visiting = False  # the move in flight is a drive of the tour
         self._touring = False  # the tour has begun and places are left
         self.script = scan_script()
-        # the arm held out (after a grasp, a lift or a hand-over) hides the floor in front of the base, where a
-        # slipped or dropped item lies: fold it first (a later plan lowers a stowed arm again at no cost)
-        self.stowing: GoalHandle | None = robot.stow()()
-        # look before moving: it may be in view already (after the fold, in a view newer than it)
-        self.current: GoalHandle | None = sight(target) if self.stowing is None else None
-        self.looking = True
 
     def _move(self) -> GoalHandle:
         r = self.robot
@@ -191,21 +217,15 @@ class RobotScan(SearchHandle):
         return move_head(r.dev.head, pan, tilt)
 
     def _poll(self) -> None:
-        if self.stowing is not None:
-            status = self.stowing.poll()
-            if status is GoalStatus.RUNNING:
-                return
-            if status is not GoalStatus.SUCCEEDED:
-                self.fail(f"search: stowing the arm: {self.stowing.reason}")
-                return
-            self.stowing, self.current = None, self.sight(self.target)  # a view after the arm moved
+        if not self._folded():
             return
         status = self.current.poll()
         if status is GoalStatus.RUNNING:
             return
-        if not self.looking and status is not GoalStatus.SUCCEEDED and not self._visiting:
-            self.fail(f"search step {self.last_action}: {self.current.reason}")
-            return  # (a drive of the tour that failed looks from where it stopped)
+        if not self.looking and status is not GoalStatus.SUCCEEDED:
+            # a move that failed looks from where it stopped, as a drive of the tour does: a turn in place that
+            # stalled the P2OS's wheels against the table ended the whole search, and the run (served bring seed 3)
+            self.moves_failed.append(f"{self.last_action}: {self.current.reason}")
         if self.looking:
             result = look_outcome(self.current)
             if result is None:  # it could not look (cancelled)
@@ -229,8 +249,3 @@ class RobotScan(SearchHandle):
             return
         self.steps += 1
         self.current, self.looking = self.sight(self.target), True
-
-    def _cancel(self) -> None:
-        for goal in (self.stowing, self.current):
-            if goal is not None:
-                goal.cancel()

@@ -22,7 +22,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from vexm_bt.atoms import Atom
-from vexm_bt.drivers.goals import GoalHandle, Phase, PhasedGoal, instant_phase
+from vexm_bt.drivers.goals import GoalHandle, GoalStatus, Phase, PhasedGoal, instant_phase
 from vexm_bt.robot import body
 from vexm_bt.robot.body import FRONT_PITCHES, NEUTRAL_TILT, SHOULDER, TOP_PITCHES
 from vexm_bt.robot.motion import Devices, DriveGoal, Localizer, Wait, move_head, point_head, reach, stow
@@ -63,6 +63,7 @@ DOOR_OPEN = math.radians(90)
 SPOT_CLEARANCE = 0.12  # m between a spot and another item's centre
 TILT_DROP = 0.06  # m: the extra height a thing taken from the front is let go from a hand pointing down
 IN_FRONT_COS = 0.5  # the robot stands before a person within 60 degrees of the way they face
+STALLED_NEAR = 0.15  # m from a stance whose step there stalled that no step closer goes (the next nearest stance instead)
 EDGE_DWELL_S = 1.5  # s the hand holds a lid's or door's edge before carrying it round (an emulated lid swings meanwhile)
 
 
@@ -78,6 +79,8 @@ class Memory:
     missed: dict[str, list[np.ndarray]] = dataclasses.field(default_factory=dict)  # top grasps that closed on nothing
     sought: str | None = None  # the item a search last looked for: where it lies on the floor, an approach there goes
     floor_item: str | None = None  # the item the last approach to the floor went to (a search for the floor seeks it)
+    stalled: list[tuple[float, float, float]] = dataclasses.field(default_factory=list)  # stances whose step there stalled
+    stepping: tuple | None = None  # (stance, drive goal) of the last step closer
 
 
 class Robot:
@@ -196,9 +199,29 @@ class Robot:
         return footprint_free(x, y, yaw, self.obstacles(), self.poses.map.room)
 
     def pose_to_reach(self, point, pitches, max_move: float = STEP_CLOSER) -> tuple[float, float, float] | None:
+        self._note_stall()
         def allowed(x: float, y: float, a: float) -> bool:
-            return self.free_pose(x, y, a) and self.reachable(point, pitches, (x, y, a))
+            return self.free_pose(x, y, a) and not self._stalled_at(x, y) and self.reachable(point, pitches, (x, y, a))
         return nearest_stance(point, self.pose(), allowed, max_move)
+
+    def step_to(self, pose: Sequence[float], name: str = "step closer") -> GoalHandle:
+        """Drive to a stance the hand works from; one whose drive stalls the wheels is not chosen again in this run:
+        the served robot's grasp off the floor drove to the same stance ten times, its wheels stalled against the
+        same thing each time, until the retries ran out (served bring seed 5, put-away seed 2)."""
+        goal = self.go_to(pose, name)
+        self.memory.stepping = (tuple(float(v) for v in pose), goal)
+        return goal
+
+    def _note_stall(self) -> None:
+        stepping = self.memory.stepping
+        if stepping is None or not stepping[1].status.done:
+            return
+        self.memory.stepping = None
+        if stepping[1].status is GoalStatus.FAILED and "stall" in stepping[1].reason:
+            self.memory.stalled.append(stepping[0])
+
+    def _stalled_at(self, x: float, y: float) -> bool:
+        return any(math.hypot(x - sx, y - sy) < STALLED_NEAR for sx, sy, _ in self.memory.stalled)
 
     def towards(self, point) -> np.ndarray:
         return body.towards(self.pose(), point)
@@ -418,7 +441,7 @@ def _raise_arm(r: Robot, a: dict) -> list[Phase]:
         if isinstance(t, str) or r.reachable(t, FRONT_PITCHES):
             return None
         pose = r.pose_to_reach(t, FRONT_PITCHES)
-        return r.go_to(pose, "step closer to the hand") if pose is not None else None
+        return r.step_to(pose, "step closer to the hand") if pose is not None else None
     return [round_to_front, r.look_at(hand), closer, r.reach(target, FRONT_PITCHES, clamp=True, name="raise arm")]
 
 
@@ -465,7 +488,7 @@ def _pick(r: Robot, item: str, where: str) -> list[Phase]:
         if pose is None:
             return f"{item} is out of the arm's reach"
         state["far"] = math.dist(pose[:2], state["stance"][:2]) > STEP_CLOSER
-        return r.go_to(pose, "step closer")
+        return r.step_to(pose)
 
     def step_back():
         # the domain's grasp moves no base: the plan's next step starts where this one did (a grasp off the floor
@@ -592,7 +615,7 @@ def _put(r: Robot, item: str, where: str, kind: str) -> list[Phase]:
         if r.free_spot(item, where, pitches, state["hold"]) is not None:
             return None
         pose = r.pose_to_place(item, where, pitches, state["hold"])
-        return None if pose is None else r.go_to(pose, "step closer")  # None: the spot check says why
+        return None if pose is None else r.step_to(pose)  # None: the spot check says why
 
     def choose():
         spot = r.free_spot(item, where, pitches, state["hold"])

@@ -62,11 +62,11 @@ def _refuse_options(config) -> str:
         raise VexmError(f"--robot and --world {config.world} exclude each other", fix=f"drop --world {config.world} to run on the robot")
     if config.faults and config.robot:
         raise VexmError("--faults applies to the simulated worlds", fix="a robot's faults are its own (vexm sim serve --faults)")
-    if config.policy or config.search == "policy":
-        where = "on the robot" if config.robot else "in the robot world"
-        raise VexmError(f"the learned search is not available {where} yet", fix="drop --policy / --search policy (the scan runs), "
-                        "or run in --world sim")
     checks = config.checks or "oracle"
+    if (config.policy or config.search == "policy") and checks != "vision":
+        # its observation is the visual stream's mental map of each view (RobotWorld says so too; here before connecting)
+        raise VexmError("the learned search on the robot reads the visual stream", fix="add --checks vision, or drop "
+                        "--policy / --search policy (the scan runs)")
     if checks == "oracle" and (config.buffer is not None or config.models):
         raise VexmError("--buffer and --models apply to --checks vision only", fix="drop them, or check with vision")
     return checks
@@ -112,8 +112,8 @@ def run_on_robot(config, *, view: str = "none", start_fields: dict[str, Any] | N
         log.event("robot", file=where, devices=rig.backends_json(), map=rig.map.source, checks=checks)
         rig.connect(skip=("camera",) if checks == "oracle" else ())
         log.event("connected", devices=sorted(rig.backends))
-        world = RobotWorld(rig, checks=checks, search=config.search or "scan", models_dir=config.models,
-                           buffer=config.frames, fault_feed=FaultFeed.attach(rig.truth))
+        world = RobotWorld(rig, checks=checks, search=config.search, models_dir=config.models, buffer=config.frames,
+                           fault_feed=FaultFeed.attach(rig.truth), policy_path=config.policy, seed=config.seed)
         if lab is not None:
             world.name = LOOPBACK
             if world_hook is not None:

@@ -83,3 +83,23 @@ class SearchAgent:
             return int(logits.argmax(dim=1).item()), state
         probs = torch.softmax(logits / self.temperature, dim=1)
         return int(torch.multinomial(probs, 1, generator=self.generator).item()), state
+
+
+_MODELS: dict[tuple, tuple] = {}  # (path, mtime, size) -> (network, config): a world per seed need not re-read the file
+
+
+def load_agent(path: Path | str | None = None, seed: int = 0, greedy: bool = False) -> SearchAgent:
+    """The search agent from ``path`` (``models/search_policy.pt`` when None), seeded; raises ModelFileError."""
+    path = Path(path) if path is not None else DEFAULT_PATH
+    try:
+        stat = path.stat()
+        key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    except OSError:
+        key = None  # missing: let load() name the problem
+    if key is None or key not in _MODELS:
+        agent = SearchAgent.load(path, greedy=greedy, seed=seed)
+        if key is not None:
+            _MODELS[key] = (agent.model, agent.config)
+        return agent
+    model, config = _MODELS[key]
+    return SearchAgent(model, config, greedy=greedy, seed=seed)

@@ -216,7 +216,8 @@ class RobotCheckRig:
     def __init__(self, rig, hand: HandRecord, look_point):
         self.rig, self.dev, self.hand = rig, rig.devices, hand
         self.map = CheckMap.of_lab_map(rig.map)
-        self.layout = None  # no box model of a real lab: the learned search runs in the sim only
+        self.layout = None  # no simulator's layout: the learned search draws the furniture from the map (search/map_boxes.py)
+        self.lab_map = rig.map
         self.head_limits = self.dev.head.limits
         self._look_point = look_point
         self._last: Frame | None = None

@@ -6,7 +6,8 @@ meanwhile). ``checks="vision"`` answers from the visual stream on the camera's f
 world's own vision checks (:mod:`vexm_bt.worlds.sim_vision`) over this robot's drivers, arm kinematics
 and map (:class:`~vexm_bt.worlds.check_rig.RobotCheckRig`); where they last saw the items, the person
 and the person's hand are the poses the skills go to. The search is the scripted scan through the head
-and the base.
+and the base (with a tour of the map's surfaces), or, with vision checks and ``search="policy"``, the learned
+A3C-LSTM search on the same drivers (:mod:`vexm_bt.worlds.robot_policy`).
 
 A vision check turns the head, reads frames and may sweep the head to find the base on the map: seconds on
 a robot. It runs as a goal (:meth:`RobotWorld.look`, a :class:`~vexm_bt.drivers.goals.WorkerGoal`: a thread
@@ -37,12 +38,12 @@ from vexm_bt.records import FaultRecord, SearchHandle
 from vexm_bt.robot.faults import FaultFeed, Settled
 from vexm_bt.robot.poses import Perception, Poses, TruthPerception
 from vexm_bt.robot.rig import RobotRig
-from vexm_bt.robot.search import VISITED_NEAR, FreshView, RobotScan, Visit, around, back_from, places_to_visit
+from vexm_bt.robot.search import SWEEP, VISITED_NEAR, FreshView, RobotScan, Visit, around, back_from, places_to_visit
 from vexm_bt.robot.skills import Robot, start_skill
 from vexm_bt.worlds.base import World
 
 CHECKS = ("vision", "oracle")
-SEARCHES = ("scan",)
+SEARCHES = ("scan", "policy")  # the scripted scan with its tour of the map, the learned A3C-LSTM search (vision checks)
 STATIC = (Atom("hashand", ("robot", "robothand")), Atom("hashand", ("person", "hand")))
 
 
@@ -81,12 +82,14 @@ class RobotWorld(World):
     name = "robot"
 
     def __init__(self, rig: RobotRig, poses: Poses | None = None, checks: str = "oracle", search: str | None = "scan",
-                 stream=None, models_dir=None, buffer: int = 3, fault_feed: FaultFeed | None = None):
+                 stream=None, models_dir=None, buffer: int = 3, fault_feed: FaultFeed | None = None,
+                 policy_path=None, seed: int = 0):
         super().__init__()
         if checks not in CHECKS:
             raise VexmError(f"unknown checks '{checks}' for the robot", fix=f"use one of {', '.join(CHECKS)}")
         if search not in (None, *SEARCHES):
             raise VexmError(f"search '{search}' is not available on the robot", fix=f"use {', '.join(SEARCHES)}")
+        self.agent = self._search_agent(search, policy_path, checks, seed)  # before connecting more: a bad model file costs nothing
         self.rig = rig
         self.checks = checks
         self.fault_feed = fault_feed
@@ -94,10 +97,17 @@ class RobotWorld(World):
         self._lost_at: dict[str, np.ndarray] = {}  # item -> where the hand last lost it (a search looks round there first)
         self._carrying: tuple[tuple[float, float, float], str] | None = None  # where the last step began, the item held then
         self._handed: set[str] = set()  # items a hand-over step let go of since they were last grasped
+        self._grasping: str | None = None  # the item of the grasp acting now
+        self._handing: tuple[str, object] | None = None  # the item of the hand-over acting now, where the fingers last opened before it
+        self._handed_at: dict[str, np.ndarray] = {}  # item -> where the fingers opened at its last hand-over
         self.vision = None
         self._busy = threading.Lock()  # one use of the vision checks at a time (a look's thread, or a call here)
         self._looked: tuple | None = None  # ((atoms, expected), goal) of the look whose answer check() takes
-        devices = rig.devices
+        from vexm_bt.worlds.check_rig import HandRecord
+
+        # where the fingers closed and opened (for the checks, and for a search after a hand-over let go)
+        self.hand = HandRecord(rig.devices.arm, rig.localizer) if rig.devices.arm is not None else None
+        devices = dataclasses.replace(rig.devices, arm=self.hand) if self.hand is not None else rig.devices
         if checks == "vision":
             if rig.devices.camera is None:
                 raise VexmError("vision checks need a camera, and this robot file names none", source=rig.source or None,
@@ -106,15 +116,13 @@ class RobotWorld(World):
                 from vexm_bt.vision.stream import VisualStream
 
                 stream = VisualStream(models_dir, buffer=buffer, threads=1)
-            from vexm_bt.worlds.check_rig import HandRecord, RobotCheckRig
+            from vexm_bt.worlds.check_rig import RobotCheckRig
             from vexm_bt.worlds.sim_vision import VisionChecks
 
-            hand = HandRecord(rig.devices.arm, rig.localizer)  # where the fingers closed and opened, for the checks
-            devices = dataclasses.replace(rig.devices, arm=hand)
             # no whole looks at a search's find cut by the border here: with them the robot world on the lab lost
             # 4 of 49 put-aways and a bring (9819: the hammer found, the put-away failed; 9818: ten hand-overs missed
             # the person's hand found so), where the sim world and the lab searches gained (docs/search.md); not analysed
-            self.vision = VisionChecks(RobotCheckRig(rig, hand, lambda name: self.poses.look_point(name)), stream,
+            self.vision = VisionChecks(RobotCheckRig(rig, self.hand, lambda name: self.poses.look_point(name)), stream,
                                        whole_looks=False)
             self.perception = SeenPerception(self.vision)
         else:
@@ -128,9 +136,25 @@ class RobotWorld(World):
         if rig.truth is not None:  # an emulated robot tells the truth: the goal checks record it (the run's true success)
             self.ground_truth = self._truth_atoms
 
+    @staticmethod
+    def _search_agent(search: str | None, policy_path, checks: str, seed: int):
+        """The learned search's agent where it searches (``search="policy"``, or a policy file given), else None."""
+        if search == "scan" or (search is None and policy_path is None):
+            if policy_path is not None:
+                raise VexmError("a policy file applies to the learned search only", fix="drop it, or search with 'policy'")
+            return None
+        if checks != "vision":
+            # its observation is the visual stream's mental map of each view; a truth topic gives no boxes
+            raise VexmError("the learned search on the robot reads the visual stream", fix="check with vision, or search with the scan")
+        try:
+            from vexm_bt.search.agent import load_agent
+        except ImportError as exc:
+            raise VexmError(f"the learned search needs torch and gymnasium ({exc})", fix="install them, or search with 'scan'") from None
+        return load_agent(policy_path, seed)
+
     @property
     def search_policy(self) -> str:
-        return "scan"
+        return "scan" if self.agent is None else "a3c-lstm"
 
     @property
     def faults_scored(self) -> bool:
@@ -142,13 +166,16 @@ class RobotWorld(World):
         if self.vision is not None:
             self.vision.new_state(step.args)
         self._note_slip()
+        self._note_hand_over()
         held = self.robot.memory.held
         self._carrying = (self.robot.pose(), held) if held and self.robot.dev.arm.state().holds_something else None
         self._step = step.name
         if step.action == "hand-over":
             self._handed.add(step.args[2])
+            self._handing = (step.args[2], self.hand.opened_at if self.hand is not None else None)
         elif step.action == "grasp":
             self._handed.discard(step.args[2])
+            self._grasping = step.args[2]
         handle = start_skill(self.robot, step.name, step.action, step.args)
         if self.fault_feed is None:
             return handle
@@ -159,13 +186,36 @@ class RobotWorld(World):
         without having opened: it slipped out in that step, and fell beside where the robot then stood (as the arm
         lifted it or the base set off). A cup that slipped by the shelf was searched for at the person, 3 m off,
         the tour looking at the shelf's boards and not at the floor before it (bring 9811 in the robot world)."""
-        if self._carrying is None:
+        grasped, self._grasping = self._grasping, None
+        if self._carrying is None and grasped is None:
             return
         arm = self.robot.dev.arm.state()
-        if arm.hand_closed and arm.holds_nothing:
+        if not (arm.hand_closed and arm.holds_nothing):
+            return
+        if self._carrying is not None:
             (x, y, _), item = self._carrying
             self._lost_at[item] = np.array([x, y, 0.0])
             self._carrying = None
+        elif self.vision is None and self.hand is not None and self.hand.closed_at is not None:
+            # it slipped out as the grasp lifted it: it lies by where the fingers closed. With oracle checks a hammer
+            # that slipped off the floor a second time was not seen in 30 steps of sweeps and the tour, none round
+            # there (put-away seed 19 in the robot world on the lab, grasp_slip and base_turned at 0.5). Under vision the
+            # checks' own records say where the hand found nothing (felt); this was not measured there
+            x, y, _ = self.hand.closed_at
+            self._lost_at[grasped] = np.array([x, y, 0.0])
+
+    def _note_hand_over(self) -> None:
+        """Where the fingers opened in the hand-over that acted last, if they did: a search for its item after it
+        looks from back there and round below it (as under vision, where the checks saw the fingers let go). With
+        oracle checks the cup the person dropped at their feet lay in the base's blind spot, 0.3 m from its centre,
+        and 30 steps of sweeps and turns where the hand-over stood never showed it (served bring seed 3; bring 5
+        in the robot world on the lab)."""
+        if self._handing is None or self.hand is None:
+            return
+        item, before = self._handing
+        self._handing = None
+        if self.hand.opened_at is not None and self.hand.opened_at is not before:
+            self._handed_at[item] = np.array(self.hand.opened_at, dtype=float)
 
     def drain_faults(self) -> list[FaultRecord]:
         if self.fault_feed is not None:
@@ -174,14 +224,24 @@ class RobotWorld(World):
         return super().drain_faults()
 
     def search(self, target: str, budget: int, refocus: bool = False) -> SearchHandle:
-        # refocus is not read: the robot's scan sweeps the head first anyway. An item may lie anywhere: the scan tours
+        # the scan does not read refocus (it sweeps the head first anyway). An item may lie anywhere: the scan tours
         # the map's surfaces; the person and the landmarks it only turns for
         self._note_slip()
+        self._note_hand_over()
         if target == "floor" and self.robot.memory.floor_item is not None:
             # the floor is in every view: a search for it after an approach there failed seeks what the approach went
             # to (a false hammer read under the table drew ten approaches there, each search for the floor done at
             # once, the real one never looked for: put-away 9816)
             target = self.robot.memory.floor_item
+        if self.agent is not None:
+            from vexm_bt.worlds.robot_policy import RobotPolicySearch, target_class  # torch and gymnasium: only where it searches
+        if self.agent is not None and target_class(target) is not None:
+            # where the target was lost it goes first, as the scan does; a refocus (a pre-condition failed where the step
+            # acts) looks with the head first, as the scan's sweep does
+            lost = [] if target in self.rig.map.landmarks or target == "person" else \
+                self._to_the_persons_front() if target == "hand" else self._round_where_lost(target)
+            return RobotPolicySearch(self.robot, target, budget, self._policy_sight, self.agent,
+                                     head_first=len(SWEEP) if refocus else 0, visits=lost)
         if target == "hand":
             visits = self._to_the_persons_front()
         elif target in self.rig.map.landmarks or target == "person":
@@ -199,6 +259,9 @@ class RobotWorld(World):
             if item in self._handed:  # handed over: in the person's hand, seen from where the camera can tell
                 first = back_from(vision.rig.opened_at, self.robot.pose(), self.robot.free_pose)
             self._lost_at[item] = np.array(vision.rig.opened_at, dtype=float)
+        elif vision is None and item in self._handed and item in self._handed_at:
+            first = back_from(self._handed_at[item], self.robot.pose(), self.robot.free_pose)
+            self._lost_at[item] = self._handed_at[item]
         if vision is not None and vision.felt.get(item):
             # where the hand found it not to be: seen from the far side, an item read 8 cm beyond its middle from here
             # (its far part) is read on the near side of it, outside what the hand ruled out (bring 9846)
@@ -227,6 +290,16 @@ class RobotWorld(World):
         if self.vision is None:
             return FreshView(self.perception.stamp, then=lambda: self._sighted(target))
         return self._worker(f"look for {target}", self._sighted, target)
+
+    def _policy_sight(self, target: str) -> GoalHandle:
+        """One look of the learned search: (p, what is perceived about the target where p >= 0.5, the policy's
+        observation of the view where it is not), in the look's thread."""
+        size = (self.agent.config.map_width, self.agent.config.map_height)
+
+        def look(target: str):
+            p, perceived = self._sighted(target)
+            return p, perceived, (self.vision.policy_map(size) if p < 0.5 else None)
+        return self._worker(f"look for {target}", look, target)
 
     def _sighted(self, target: str) -> tuple[float, dict[Atom, float]]:
         p = self._seen(target)

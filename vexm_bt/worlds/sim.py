@@ -116,7 +116,7 @@ class SimWorld(World):
                 raise VexmError("a policy file applies to the learned search only", fix="drop it, or search with 'policy'")
             return None
         try:
-            from vexm_bt.worlds.sim_policy import load_agent
+            from vexm_bt.search.agent import load_agent
         except ImportError as exc:
             raise VexmError(f"the learned search needs torch and gymnasium ({exc})", fix="install them, or search with 'scan'") from None
         return load_agent(policy_path, seed)

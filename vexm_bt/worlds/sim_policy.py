@@ -15,13 +15,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 
 from vexm_bt.atoms import Atom
 from vexm_bt.drivers.goals import GoalHandle, GoalStatus
-from vexm_bt.search.agent import DEFAULT_PATH, SearchAgent
+from vexm_bt.search.agent import SearchAgent
 from vexm_bt.search.camera import FLOOR_GRID
 from vexm_bt.search.env import ACTIONS, Motion
 from vexm_bt.sim.geometry import wrap
@@ -34,26 +33,6 @@ MAX_SLICES = 8  # driver polls one action may take within a poll: a 45-degree tu
 PERSON_PARTS = ("person", "hand", "lefthand")  # one thing in the environment's scene: the person's boxes include the hands
 MOVE_FRACTIONS = (1.0, 0.5, 0.25)  # as SearchEnv: drive as far as the bumpers allow
 HEAD_ACTIONS = tuple(k for k, name in enumerate(ACTIONS) if name.startswith("look"))
-
-_MODELS: dict[tuple, tuple] = {}  # (path, mtime, size) -> (network, config): a world per seed need not re-read the file
-
-
-def load_agent(path: Path | str | None = None, seed: int = 0, greedy: bool = False) -> SearchAgent:
-    """The search agent from ``path`` (``models/search_policy.pt`` when None), seeded; raises ModelFileError."""
-    path = Path(path) if path is not None else DEFAULT_PATH
-    try:
-        stat = path.stat()
-        key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
-    except OSError:
-        key = None  # missing: let load() name the problem
-    if key is None or key not in _MODELS:
-        agent = SearchAgent.load(path, greedy=greedy, seed=seed)
-        if key is not None:
-            _MODELS[key] = (agent.model, agent.config)
-        return agent
-    model, config = _MODELS[key]
-    return SearchAgent(model, config, greedy=greedy, seed=seed)
-
 
 def detectable_class(scene, name: str) -> str | None:
     """The class a thing has in the policy's world, or None for what its detector never saw (robot, walls, distractors)."""

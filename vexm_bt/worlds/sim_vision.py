@@ -1094,20 +1094,13 @@ class VisionChecks:
         puts them on or in. Drawing the whole map from the stream's boxes (furniture half-seen, misnamed or at
         the wrong depth, low-probability boxes) found 57% of 37 fault-started lab searches against 100% with
         the ground-truth boxes; the furniture is what the robot's map knows anyway."""
-        from vexm_bt.search.camera import BoxSet, CameraModel, look
+        from vexm_bt.search.camera import look
         from vexm_bt.vision.mental_map import CLASSES, Detection, Relation, render_mental_map
 
-        if self.rig.layout is None:
-            raise VexmError("the learned search's map needs the lab's layout, which only the simulator has",
-                            fix="search with the scan (--search scan)")
+        if self._furniture is None:
+            self._furniture = self._search_furniture()
         self._fill()
         perception = self.stream.perceive()
-        if self._furniture is None:
-            from vexm_bt.search.scene import build_scene
-
-            box_scene = build_scene(self.rig.layout)
-            fixed = {n: t for n, t in box_scene.things.items() if n in self.footprints}
-            self._furniture = (BoxSet.of(fixed), CameraModel(), box_scene.floor_extent)
         boxes, camera, floor = self._furniture
         (x, y, yaw), (pan, tilt) = self.rig.odometry(), self.rig.head()
         dets, names = [], []
@@ -1128,6 +1121,25 @@ class VisionChecks:
         links = [Relation(a.predicate, names.index(a.args[0]), names.index(a.args[1])) for a, v in values.items() if v >= 0.5]
         return render_mental_map(dets, links, size=size, reference=(camera.width, camera.height),
                                  depth_range=(camera.min_depth, camera.max_depth))
+
+    def _search_furniture(self):
+        """The fixed furniture's boxes, the search's camera and the floor's extent: from the simulator's layout where
+        the rig has it (its parts, as the policy trained on them), else from the robot's map file, a box per landmark
+        (:mod:`vexm_bt.search.map_boxes`)."""
+        from vexm_bt.search.camera import BoxSet, CameraModel
+
+        if self.rig.layout is not None:
+            from vexm_bt.search.scene import build_scene
+
+            box_scene = build_scene(self.rig.layout)
+            fixed = {n: t for n, t in box_scene.things.items() if n in self.footprints}
+            return BoxSet.of(fixed), CameraModel(), box_scene.floor_extent
+        lab_map = getattr(self.rig, "lab_map", None)
+        if lab_map is None:
+            raise VexmError("the learned search's map needs the lab's layout or a map file", fix="search with the scan (--search scan)")
+        from vexm_bt.search.map_boxes import floor_extent, map_things
+
+        return BoxSet.of(map_things(lab_map)), CameraModel(), floor_extent(lab_map)
 
     @staticmethod
     def _at_robot_hand(name: str, perception) -> bool:
