@@ -165,10 +165,48 @@ class RobotSearch(SearchHandle):
                 self.stowing, self.current = None, self.sight(self.target)  # a view after the arm moved
         return False
 
+    def _ended(self) -> bool:
+        """Poll the fold, then the goal in flight; True once it has ended. A move that failed is noted and the search
+        looks from where it stopped, as a drive of the tour does: a turn in place that stalled the P2OS's wheels
+        against the table ended the whole search, and the run (served bring seed 3 of 2026-12-23)."""
+        if not self._folded():
+            return False
+        status = self.current.poll()
+        if status is GoalStatus.RUNNING:
+            return False
+        if not self.looking and status is not GoalStatus.SUCCEEDED:
+            self.moves_failed.append(f"{self.last_action}: {self.current.reason}")
+        return True
+
+    def _looked(self) -> tuple | None:
+        """The result of the look just ended, where the search goes on; None where it ended the search: the look cut
+        short, the target seen (then what is perceived about it is the search's), or the budget spent."""
+        result = look_outcome(self.current)
+        if result is None:  # it could not look (cancelled)
+            self.fail(f"search: the look ended: {self.current.reason}")
+            return None
+        p, perceived = result[:2]
+        self.target_probability = p
+        if p >= 0.5:
+            self.perceived = perceived
+            self.succeed()
+            return None
+        if self.steps >= self.budget:
+            self.fail(f"{self.target} not found in {self.budget} search steps")
+            return None
+        return result
+
     def _cancel(self) -> None:
         for goal in (self.stowing, self.current):
             if goal is not None:
                 goal.cancel()
+
+
+def visit_goal(robot, visit: Visit, looks_at: Sequence[float], name: str) -> PhasedGoal:
+    """Go to a visit's stance (the head level on the way) and look at a point there."""
+    point = np.array(looks_at, dtype=float)
+    return PhasedGoal(name, [robot.head_to(0.0, NEUTRAL_TILT), robot.drive(lambda: visit.stance, f"drive to {visit.name}"),
+                             robot.look_at(lambda: point)])
 
 
 class RobotScan(RobotSearch):
@@ -206,8 +244,7 @@ class RobotScan(RobotSearch):
             self._touring = bool(self.visits)  # after the last place the script goes on (a sweep where it ended)
             first, *self._looks = visit.points
             self.last_action, self._visiting = f"visit {visit.name}", True
-            return PhasedGoal(self.last_action, [r.head_to(0.0, NEUTRAL_TILT), r.drive(lambda: visit.stance, f"drive to {visit.name}"),
-                                                 r.look_at(lambda: np.array(first))])
+            return visit_goal(r, visit, first, self.last_action)
         self.last_action = action
         if action == "turn-left":
             _, _, yaw = r.pose()
@@ -217,30 +254,11 @@ class RobotScan(RobotSearch):
         return move_head(r.dev.head, pan, tilt)
 
     def _poll(self) -> None:
-        if not self._folded():
+        if not self._ended():
             return
-        status = self.current.poll()
-        if status is GoalStatus.RUNNING:
-            return
-        if not self.looking and status is not GoalStatus.SUCCEEDED:
-            # a move that failed looks from where it stopped, as a drive of the tour does: a turn in place that
-            # stalled the P2OS's wheels against the table ended the whole search, and the run (served bring seed 3)
-            self.moves_failed.append(f"{self.last_action}: {self.current.reason}")
         if self.looking:
-            result = look_outcome(self.current)
-            if result is None:  # it could not look (cancelled)
-                self.fail(f"search: the look ended: {self.current.reason}")
-                return
-            p, perceived = result
-            self.target_probability = p
-            if p >= 0.5:
-                self.perceived = perceived
-                self.succeed()
-                return
-            if self.steps >= self.budget:
-                self.fail(f"{self.target} not found in {self.budget} search steps")
-                return
-            self.current, self.looking = self._move(), False
+            if self._looked() is not None:
+                self.current, self.looking = self._move(), False
             return
         after = getattr(self, "_after_turn", None)
         if after is not None:

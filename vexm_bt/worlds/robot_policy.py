@@ -23,11 +23,10 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from vexm_bt.drivers.goals import DoneGoal, GoalHandle, GoalStatus, PhasedGoal, look_outcome
-from vexm_bt.robot.body import NEUTRAL_TILT
+from vexm_bt.drivers.goals import DoneGoal, GoalHandle
 from vexm_bt.robot.motion import DriveGoal, move_head
 from vexm_bt.robot.plane import wrap
-from vexm_bt.robot.search import RobotSearch
+from vexm_bt.robot.search import RobotSearch, visit_goal
 from vexm_bt.search.env import ACTIONS, Motion
 from vexm_bt.vision.mental_map import CLASSES, class_index
 
@@ -108,36 +107,20 @@ class RobotPolicySearch(RobotSearch):
 
     # ------------------------------------------------------------ polling
     def _poll(self) -> None:
-        if not self._folded():
+        if not self._ended():
             return
-        status = self.current.poll()
-        if status is GoalStatus.RUNNING:
-            return
-        if not self.looking:  # a move ended (a failed one looks from where it stopped)
-            if status is not GoalStatus.SUCCEEDED:
-                self.moves_failed.append(f"{self.last_action}: {self.current.reason}")
+        if not self.looking:  # a move ended (a failed one is noted; the search looks from where it stopped)
             self.steps += 1
             self.current, self.looking = self.sight(self.target), True
             return
-        result = look_outcome(self.current)
+        result = self._looked()
         if result is None:
-            self.fail(f"search: the look ended: {self.current.reason}")
             return
-        p, perceived, view_map = result
-        self.target_probability = p
-        if p >= 0.5:
-            self.perceived = perceived
-            self.succeed()
-            return
-        if self.steps >= self.budget:
-            self.fail(f"{self.target} not found in {self.budget} search steps")
-            return
+        view_map = result[2]
         if self.visits:
-            visit, r = self.visits.pop(0), self.robot
+            visit = self.visits.pop(0)
             self.last_action = f"visit {visit.name}"
-            point = np.array(visit.points[0])
-            self.current, self.looking = PhasedGoal(self.last_action, [r.head_to(0.0, NEUTRAL_TILT), r.drive(
-                lambda: visit.stance, f"drive to {visit.name}"), r.look_at(lambda: point)]), False
+            self.current, self.looking = visit_goal(self.robot, visit, visit.points[0], self.last_action), False
             return
         action = self._choose(view_map)
         self.prev_action, self.last_action = action, ACTIONS[action]
