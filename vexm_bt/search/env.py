@@ -24,6 +24,8 @@ from vexm_bt.sim.geometry import wrap
 from vexm_bt.vision.mental_map import CLASSES, Detection, Relation, class_index, render_mental_map
 
 ACTIONS = ("look-left", "look-right", "look-up", "look-down", "move-forward", "move-backward", "turn-left", "turn-right")
+HEAD_ACTIONS = tuple(k for k, name in enumerate(ACTIONS) if name.startswith("look"))  # a refocus chooses among these
+MOVE_FRACTIONS = (1.0, 0.5, 0.25)  # a drive goes as far as the bumpers allow: the whole step, or half, or a quarter
 START_TRIES = 200  # draws of a start state before giving up on a layout
 LAYOUT_TRIES = 5  # layouts tried before giving up on a start kind
 
@@ -56,8 +58,7 @@ def apply_action(scene: Scene, pose: tuple[float, float, float], head: tuple[flo
             return (x, y, new_yaw), head, True
         return pose, head, False
     sign = 1.0 if name == "move-forward" else -1.0
-    # drive as far as the bumpers allow: the whole step, or half, or a quarter of it
-    for frac in (1.0, 0.5, 0.25):
+    for frac in MOVE_FRACTIONS:
         d = sign * m.move * frac
         nx, ny = x + d * math.cos(yaw), y + d * math.sin(yaw)
         if pose_free(scene, nx, ny, yaw):

@@ -233,21 +233,21 @@ class RobotWorld(World):
             # to (a false hammer read under the table drew ten approaches there, each search for the floor done at
             # once, the real one never looked for: put-away 9816)
             target = self.robot.memory.floor_item
-        if self.agent is not None:
-            from vexm_bt.worlds.robot_policy import RobotPolicySearch, target_class  # torch and gymnasium: only where it searches
-        if self.agent is not None and target_class(target) is not None:
-            # where the target was lost it goes first, as the scan does; a refocus (a pre-condition failed where the step
-            # acts) looks with the head first, as the scan's sweep does
-            lost = [] if target in self.rig.map.landmarks or target == "person" else \
-                self._to_the_persons_front() if target == "hand" else self._round_where_lost(target)
-            return RobotPolicySearch(self.robot, target, budget, self._policy_sight, self.agent,
-                                     head_first=len(SWEEP) if refocus else 0, visits=lost)
+        is_item = target != "hand" and target not in self.rig.map.landmarks and target != "person"
         if target == "hand":
             visits = self._to_the_persons_front()
-        elif target in self.rig.map.landmarks or target == "person":
-            visits = []
         else:
-            visits = self._round_where_lost(target) + places_to_visit(self.rig.map, self.robot.pose(), self.robot.free_pose)
+            visits = self._round_where_lost(target) if is_item else []
+        if self.agent is not None:
+            from vexm_bt.worlds.robot_policy import RobotPolicySearch, target_class  # torch and gymnasium: only where it searches
+
+            if target_class(target) is not None:
+                # where the target was lost it goes first, as the scan does (not the map's tour: the policy looks on
+                # its own); a refocus (a pre-condition failed where the step acts) looks with the head first
+                return RobotPolicySearch(self.robot, target, budget, self._policy_sight, self.agent,
+                                         head_first=len(SWEEP) if refocus else 0, visits=visits)
+        if is_item:
+            visits += places_to_visit(self.rig.map, self.robot.pose(), self.robot.free_pose)
         return RobotScan(self.robot, target, budget, self._sight, visits)
 
     def _round_where_lost(self, item: str) -> list[Visit]:

@@ -27,12 +27,10 @@ from vexm_bt.drivers.goals import DoneGoal, GoalHandle
 from vexm_bt.robot.motion import DriveGoal, move_head
 from vexm_bt.robot.plane import wrap
 from vexm_bt.robot.search import RobotSearch, visit_goal
-from vexm_bt.search.env import ACTIONS, Motion
+from vexm_bt.search.env import ACTIONS, HEAD_ACTIONS, MOVE_FRACTIONS, Motion
 from vexm_bt.vision.mental_map import CLASSES, class_index
 
 POLICY_NAME = "a3c-lstm"
-HEAD_ACTIONS = tuple(k for k, name in enumerate(ACTIONS) if name.startswith("look"))
-MOVE_FRACTIONS = (1.0, 0.5, 0.25)  # as the search environment: drive as far as the map allows
 PERSON_PARTS = ("person", "hand")  # the person's boxes include their hands (the environment's one "person" class)
 
 

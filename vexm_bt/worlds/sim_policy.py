@@ -22,7 +22,7 @@ from vexm_bt.atoms import Atom
 from vexm_bt.drivers.goals import GoalHandle, GoalStatus
 from vexm_bt.search.agent import SearchAgent
 from vexm_bt.search.camera import FLOOR_GRID
-from vexm_bt.search.env import ACTIONS, Motion
+from vexm_bt.search.env import ACTIONS, HEAD_ACTIONS, MOVE_FRACTIONS, Motion
 from vexm_bt.sim.geometry import wrap
 from vexm_bt.vision.mental_map import CLASSES, Detection, Relation, class_index, render_mental_map
 from vexm_bt.worlds.sim_scan import SimSearch
@@ -31,8 +31,6 @@ POLICY_NAME = "a3c-lstm"
 REFERENCE_PIXELS = 320 * 240  # the image the config's min_pixels is counted in
 MAX_SLICES = 8  # driver polls one action may take within a poll: a 45-degree turn takes 2, a 0.4 m move 2
 PERSON_PARTS = ("person", "hand", "lefthand")  # one thing in the environment's scene: the person's boxes include the hands
-MOVE_FRACTIONS = (1.0, 0.5, 0.25)  # as SearchEnv: drive as far as the bumpers allow
-HEAD_ACTIONS = tuple(k for k, name in enumerate(ACTIONS) if name.startswith("look"))
 
 def detectable_class(scene, name: str) -> str | None:
     """The class a thing has in the policy's world, or None for what its detector never saw (robot, walls, distractors)."""
